@@ -1,0 +1,138 @@
+"""The mask-generator protocol and the majority vote of Alg. 1 (paper, Step 3).
+
+A :class:`MaskGenerator` turns the preprocessed 8-bit thermal frame into :class:`Segments`;
+:func:`vote` gives every segment the most frequent projected class inside it.
+
+Segments come in one of two shapes:
+
+* a **partition** (``label_map``: int32 ``(H, W)``, segment ids ``>= 0``, ``-1`` = no segment),
+  what SLIC and Felzenszwalb produce; or
+* an ordered **stack of binary masks** (``masks``: bool ``(N, H, W)``), what Segment Anything
+  produces. Masks may overlap and leave holes. They are painted in stack order, so a later mask
+  overwrites an earlier one where they overlap; generators put large masks first so that smaller
+  (more specific) masks are painted over them. Each mask votes with *all* of its pixels, as in
+  Alg. 1, not only with the pixels it ends up owning.
+
+In both shapes, pixels no segment covers keep their projected label, and projected pixels equal to
+``unknown`` (255) do not vote. A segment in which no pixel votes keeps the projected labels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+UNKNOWN = 255
+
+
+@dataclass(frozen=True)
+class Segments:
+    """The output of a mask generator: a partition or an ordered stack of masks."""
+
+    label_map: np.ndarray | None = None
+    masks: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if (self.label_map is None) == (self.masks is None):
+            raise ValueError("Segments needs exactly one of label_map or masks")
+        if self.masks is not None and (self.masks.ndim != 3 or self.masks.dtype != bool):
+            raise ValueError("masks must be a boolean (N, H, W) array")
+        if self.label_map is not None and self.label_map.ndim != 2:
+            raise ValueError("label_map must be a 2-D integer array")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Image shape ``(H, W)``."""
+        arr = self.label_map if self.label_map is not None else self.masks
+        assert arr is not None
+        return tuple(arr.shape[-2:])  # type: ignore[return-value]
+
+    @property
+    def count(self) -> int:
+        """Number of segments."""
+        if self.masks is not None:
+            return int(self.masks.shape[0])
+        assert self.label_map is not None
+        return int(np.unique(self.label_map[self.label_map >= 0]).size)
+
+
+@runtime_checkable
+class MaskGenerator(Protocol):
+    """Splits a preprocessed thermal frame into segments.
+
+    ``image`` is the preprocessed frame as uint8 ``(H, W)`` (see :mod:`autoseg.thermal`);
+    generators that want colour input replicate it to three channels themselves.
+    """
+
+    name: str
+
+    def generate(self, image: np.ndarray) -> Segments:
+        """Return the segments of ``image``."""
+        ...
+
+
+def vote(projected: np.ndarray, segments: Segments, *, unknown: int = UNKNOWN) -> np.ndarray:
+    """Give each segment the most frequent projected class inside it (Alg. 1).
+
+    Args:
+        projected: uint8 ``(H, W)`` projected labels; ``unknown`` pixels do not vote.
+        segments: the generator's output, same ``(H, W)``.
+        unknown: the id that never votes (255).
+
+    Returns:
+        uint8 ``(H, W)`` refined labels. Ties go to the smallest class id.
+    """
+    if projected.shape != segments.shape:
+        raise ValueError(
+            f"projected labels {projected.shape} and segments {segments.shape} differ in shape"
+        )
+    labels = projected.astype(np.int64, copy=False).ravel()
+    voters = labels != unknown
+    out = projected.copy().ravel()
+    if segments.label_map is not None:
+        seg = segments.label_map.astype(np.int64, copy=False).ravel()
+        covered = seg >= 0
+        if not covered.any():
+            return out.reshape(projected.shape)
+        _, seg_idx = np.unique(seg[covered], return_inverse=True)
+        n_seg = int(seg_idx.max()) + 1
+        full_idx = np.full(seg.shape, -1, dtype=np.int64)
+        full_idx[covered] = seg_idx
+        ok = covered & voters
+        counts = np.bincount(
+            full_idx[ok] * 256 + labels[ok], minlength=n_seg * 256
+        ).reshape(n_seg, 256)
+        winner = counts.argmax(axis=1).astype(np.uint8)
+        has_vote = counts.max(axis=1) > 0
+        assign = covered.copy()
+        assign[covered] = has_vote[seg_idx]
+        out[assign] = winner[full_idx[assign]]
+        return out.reshape(projected.shape)
+
+    assert segments.masks is not None
+    masks = segments.masks.reshape(segments.masks.shape[0], -1)
+    if masks.shape[0] == 0:
+        return out.reshape(projected.shape)
+    classes = np.unique(labels[voters])
+    if classes.size == 0:
+        return out.reshape(projected.shape)
+    onehot = np.zeros((labels.size, classes.size), dtype=np.float32)
+    onehot[np.flatnonzero(voters), np.searchsorted(classes, labels[voters])] = 1.0
+    counts = masks.astype(np.float32) @ onehot  # (N, C), exact for counts < 2**24
+    winner = classes[counts.argmax(axis=1)].astype(np.uint8)
+    has_vote = counts.max(axis=1) > 0
+    for i in np.flatnonzero(has_vote):  # painting order matters: loop over masks, not pixels
+        out[masks[i]] = winner[i]
+    return out.reshape(projected.shape)
+
+
+class NoRefinement:
+    """The ``none`` refiner: the projected labels are the output."""
+
+    name = "none"
+
+    def generate(self, image: np.ndarray) -> Segments:
+        """Return an empty partition (every pixel keeps its projected label)."""
+        return Segments(label_map=np.full(image.shape[:2], -1, dtype=np.int32))

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Install everything autoseg needs on a fresh Debian machine (run as root), idempotently:
+# Debian packages, a virtual environment at .venv, torch first, then the stack, then pyrender.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=${VENV:-.venv}
+APT_PACKAGES="libosmesa6 libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa postgresql postgresql-15-postgis-3 chromium chromium-driver"
+
+missing=""
+for p in $APT_PACKAGES; do
+  dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"
+done
+if [ -n "$missing" ]; then
+  echo "[setup] apt-get install:$missing"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq --no-install-recommends $missing >/dev/null
+fi
+
+stamp="$VENV/.autoseg-installed"
+want=$(cat requirements.txt pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+  echo "[setup] $VENV is up to date"
+  exit 0
+fi
+[ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
+PIP="$VENV/bin/python -m pip --disable-pip-version-check"
+$PIP install -q --upgrade pip wheel setuptools
+$VENV/bin/python -c "import torch, torchvision" 2>/dev/null || $PIP install -q torch==2.14.1 torchvision==0.29.1
+$PIP install -q -r requirements.txt
+$PIP install -q --no-deps pyrender==0.1.45
+$PIP install -q --no-deps -e .
+# pip check: pyrender's PyOpenGL pin is the one expected complaint; anything else fails.
+if ! out=$($PIP check 2>&1); then
+  other=$(echo "$out" | grep -v -i "pyrender" || true)
+  if [ -n "$other" ]; then echo "$out"; exit 1; fi
+fi
+echo "$want" > "$stamp"
+echo "[setup] installed into $VENV"
