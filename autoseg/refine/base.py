@@ -101,9 +101,9 @@ def vote(projected: np.ndarray, segments: Segments, *, unknown: int = UNKNOWN) -
         full_idx = np.full(seg.shape, -1, dtype=np.int64)
         full_idx[covered] = seg_idx
         ok = covered & voters
-        counts = np.bincount(
-            full_idx[ok] * 256 + labels[ok], minlength=n_seg * 256
-        ).reshape(n_seg, 256)
+        counts = np.bincount(full_idx[ok] * 256 + labels[ok], minlength=n_seg * 256).reshape(
+            n_seg, 256
+        )
         winner = counts.argmax(axis=1).astype(np.uint8)
         has_vote = counts.max(axis=1) > 0
         assign = covered.copy()

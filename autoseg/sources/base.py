@@ -57,8 +57,10 @@ class LayerRequest:
 class GeoRaster:
     """A raster on a grid: ``data`` is ``(bands, rows, cols)``.
 
-    Land cover: uint8 class ids of ``scheme`` (band 0), optionally followed by class
-    probability bands (float32). Elevation: float32 metres, NaN = nodata. Imagery: float32 bands.
+    Land cover: ``data`` is uint8 ``(1, rows, cols)`` class ids of ``scheme`` (nodata 255) and
+    ``probabilities`` optionally float32 ``(C, rows, cols)`` per-class probabilities (Dynamic
+    World's 9 bands, in the scheme's id order), ``band_names`` naming them. Elevation: float32
+    metres, NaN = nodata. Imagery: float32 bands.
     """
 
     data: np.ndarray
@@ -67,6 +69,7 @@ class GeoRaster:
     nodata: float | int | None
     scheme: str | None = None
     band_names: tuple[str, ...] = ()
+    probabilities: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
