@@ -1,0 +1,308 @@
+"""Reading a campaign: its configuration, trajectories, frames and pose logs.
+
+The pose log (``poses.csv``, the EKF output at its own rate) is interpolated to each frame's
+timestamp plus ``poses.time_offset_s``: position linearly (latitude, longitude, altitude),
+attitude by SLERP. A frame outside the log's time span is skipped with a stated reason. The
+vertical datum is resolved here (see docs/conventions.md): :meth:`Trajectory.frame_poses` returns
+orthometric heights given a function that samples the DEM.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from autoseg.config import CampaignConfig, CampaignError, load_config
+from autoseg.geo.rotations import UNIT_TOLERANCE, slerp
+
+FRAME_COLUMNS = ("frame", "timestamp")
+POSE_COLUMNS = ("timestamp", "lat", "lon", "alt", "qw", "qx", "qy", "qz")
+IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
+
+
+@dataclass(frozen=True)
+class PoseLog:
+    """An EKF pose log: times (s), WGS84 lat/lon (deg), altitude (m), ``q_ned_body`` (w,x,y,z)."""
+
+    path: Path
+    t: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    alt: np.ndarray
+    q: np.ndarray
+
+    @property
+    def span(self) -> tuple[float, float]:
+        """First and last timestamp."""
+        return float(self.t[0]), float(self.t[-1])
+
+    def interpolate(self, times: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Pose at ``times`` (inside the span): ``(lat, lon, alt, q)``; linear + SLERP."""
+        times = np.asarray(times, dtype=np.float64)
+        if times.size and (times.min() < self.t[0] or times.max() > self.t[-1]):
+            raise ValueError("times outside the pose log's span; filter with `covers` first")
+        i = np.clip(np.searchsorted(self.t, times, side="right") - 1, 0, len(self.t) - 2)
+        frac = (times - self.t[i]) / (self.t[i + 1] - self.t[i])
+
+        def lerp(a: np.ndarray) -> np.ndarray:
+            return a[i] + frac * (a[i + 1] - a[i])
+
+        return lerp(self.lat), lerp(self.lon), lerp(self.alt), slerp(self.q[i], self.q[i + 1], frac)
+
+    def covers(self, times: np.ndarray) -> np.ndarray:
+        """Whether each time lies inside the log's span."""
+        times = np.asarray(times, dtype=np.float64)
+        return (times >= self.t[0]) & (times <= self.t[-1])
+
+
+def _read_csv(path: Path, columns: tuple[str, ...], fix: str) -> pd.DataFrame:
+    if not path.exists():
+        raise CampaignError(f"{path} is missing; {fix}")
+    try:
+        df = pd.read_csv(path, skipinitialspace=True)
+    except Exception as exc:  # pandas raises several parser errors
+        raise CampaignError(f"{path}: cannot be parsed as CSV ({exc}); {fix}") from exc
+    df.columns = [str(c).strip() for c in df.columns]
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise CampaignError(
+            f"{path}:1: missing column(s) {missing}; the header must name {list(columns)}"
+        )
+    if df.empty:
+        raise CampaignError(f"{path}: has a header but no rows; {fix}")
+    return df
+
+
+def read_pose_log(path: Path) -> PoseLog:
+    """Read and validate ``poses.csv``: numbers, finite, increasing times, unit quaternions."""
+    fix = "it is the EKF log with columns " + ", ".join(POSE_COLUMNS)
+    df = _read_csv(path, POSE_COLUMNS, fix)
+    values = df[list(POSE_COLUMNS)].apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise CampaignError(
+            f"{path}:{row + 2}: column `{POSE_COLUMNS[col]}` is {df.iloc[row, df.columns.get_loc(POSE_COLUMNS[col])]!r}"
+            f" (not a finite number; {int(bad.any(axis=1).sum())} row(s) affected); remove or "
+            "repair the row(s) (the EKF had no solution there)"
+        )
+    t, lat, lon, alt = values[:, 0], values[:, 1], values[:, 2], values[:, 3]
+    q = values[:, 4:8]
+    norms = np.linalg.norm(q, axis=1)
+    off = np.abs(norms - 1.0) > UNIT_TOLERANCE
+    if off.any():
+        row = int(np.flatnonzero(off)[0])
+        raise CampaignError(
+            f"{path}:{row + 2}: quaternion (qw, qx, qy, qz) = {q[row].tolist()} has norm "
+            f"{norms[row]:.6f}, not 1; write unit quaternions (Hamilton, scalar first, body FRD "
+            "-> NED); a norm far from 1 often means the columns are in the wrong order"
+        )
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        row = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise CampaignError(
+            f"{path}:{row + 2}: timestamp {t[row]} does not increase after {t[row - 1]}; sort "
+            "the log by time and drop duplicate samples"
+        )
+    if len(t) < 2:
+        raise CampaignError(f"{path}: needs at least two pose samples to interpolate")
+    if (np.abs(lat) > 90).any() or (np.abs(lon) > 180).any():
+        row = int(np.flatnonzero((np.abs(lat) > 90) | (np.abs(lon) > 180))[0])
+        raise CampaignError(
+            f"{path}:{row + 2}: lat/lon ({lat[row]}, {lon[row]}) out of range; they are WGS84 "
+            "degrees (are the columns swapped or in radians?)"
+        )
+    return PoseLog(path=path, t=t, lat=lat, lon=lon, alt=alt, q=q / norms[:, None])
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One thermal frame of a trajectory."""
+
+    index: int
+    line: int
+    path: Path
+    stem: str
+    timestamp: float
+    label_path: Path | None
+
+
+@dataclass(frozen=True)
+class FramePose:
+    """A frame's interpolated pose with orthometric height (see docs/conventions.md)."""
+
+    lat: float
+    lon: float
+    height: float
+    q_ned_body: np.ndarray
+
+
+@dataclass(frozen=True)
+class SkippedFrame:
+    """A frame that will not be processed, with the reason and the fix."""
+
+    frame: Frame
+    reason: str
+
+
+@dataclass
+class Trajectory:
+    """One flight: its frames and its pose log."""
+
+    id: str
+    root: Path
+    frames: list[Frame]
+    poses: PoseLog
+    time_offset_s: float = 0.0
+    skipped: list[SkippedFrame] = field(default_factory=list)
+
+    def frame_poses(
+        self,
+        frames: list[Frame],
+        altitude: str,
+        *,
+        geoid_height_m: float | None = None,
+        dem_height: Callable[[float, float], float] | None = None,
+    ) -> list[FramePose]:
+        """Interpolated poses of ``frames`` (all covered by the log), heights orthometric.
+
+        ``dem_height(lat, lon)`` (needed for ``above_takeoff``) samples the DEM; the take-off
+        elevation is the DEM under the log's first pose.
+        """
+        times = np.array([f.timestamp for f in frames]) + self.time_offset_s
+        lat, lon, alt, q = self.poses.interpolate(times)
+        if altitude == "orthometric":
+            height = alt
+        elif altitude == "ellipsoid":
+            assert geoid_height_m is not None
+            height = alt - geoid_height_m
+        elif altitude == "above_takeoff":
+            if dem_height is None:
+                raise ValueError("above_takeoff altitude needs the DEM")
+            ground = dem_height(float(self.poses.lat[0]), float(self.poses.lon[0]))
+            if not np.isfinite(ground):
+                raise CampaignError(
+                    f"{self.poses.path}:2: the DEM has no elevation under the first pose "
+                    f"({self.poses.lat[0]:.6f}, {self.poses.lon[0]:.6f}), needed for altitude "
+                    "'above_takeoff'; extend the elevation raster or use orthometric altitudes"
+                )
+            height = alt + ground
+        else:
+            raise ValueError(f"unknown altitude mode {altitude!r}")
+        return [
+            FramePose(float(a), float(b), float(h), qq)
+            for a, b, h, qq in zip(lat, lon, height, q, strict=True)
+        ]
+
+
+def read_trajectory(root: Path, time_offset_s: float = 0.0) -> Trajectory:
+    """Read ``frames.csv`` and ``poses.csv`` of one trajectory folder, validating both.
+
+    Frames whose time the pose log does not cover, or whose file is missing, are kept in
+    :attr:`Trajectory.skipped` with a reason instead of failing the trajectory.
+    """
+    poses = read_pose_log(root / "poses.csv")
+    frames_csv = root / "frames.csv"
+    df = _read_csv(frames_csv, FRAME_COLUMNS, "it lists the thermal frames: frame, timestamp")
+    stamps = pd.to_numeric(df["timestamp"], errors="coerce").to_numpy(np.float64)
+    frames: list[Frame] = []
+    skipped: list[SkippedFrame] = []
+    seen: dict[str, int] = {}
+    for i, (name, ts) in enumerate(zip(df["frame"].astype(str), stamps, strict=True)):
+        line = i + 2
+        rel = Path(name.strip())
+        if not np.isfinite(ts):
+            raise CampaignError(
+                f"{frames_csv}:{line}: timestamp {df['timestamp'].iloc[i]!r} is not a number; "
+                "write seconds on the pose log's clock"
+            )
+        if rel.is_absolute() or ".." in rel.parts:
+            raise CampaignError(
+                f"{frames_csv}:{line}: frame path {name!r} must be relative to {root} and stay inside it"
+            )
+        if rel.suffix.lower() not in IMAGE_SUFFIXES:
+            raise CampaignError(
+                f"{frames_csv}:{line}: frame {name!r} is not a PNG or TIFF ({IMAGE_SUFFIXES})"
+            )
+        stem = rel.stem
+        if stem in seen:
+            raise CampaignError(
+                f"{frames_csv}:{line}: frame stem {stem!r} repeats line {seen[stem]}; outputs are "
+                "named by stem, so stems must be unique within a trajectory"
+            )
+        seen[stem] = line
+        label = root / "labels" / f"{stem}.png"
+        frame = Frame(i, line, root / rel, stem, float(ts), label if label.exists() else None)
+        t = ts + time_offset_s
+        if not (poses.t[0] <= t <= poses.t[-1]):
+            skipped.append(
+                SkippedFrame(
+                    frame,
+                    f"{frames_csv}:{line}: frame time {ts:.3f} s (+ offset {time_offset_s} s) lies "
+                    f"outside the pose log {poses.path.name} span [{poses.t[0]:.3f}, "
+                    f"{poses.t[-1]:.3f}] s; check poses.time_offset_s or the clocks",
+                )
+            )
+        elif not frame.path.exists():
+            skipped.append(
+                SkippedFrame(frame, f"{frames_csv}:{line}: frame file {frame.path} is missing")
+            )
+        else:
+            frames.append(frame)
+    return Trajectory(root.name, root, frames, poses, time_offset_s, skipped)
+
+
+@dataclass
+class Campaign:
+    """A campaign folder: ``campaign.yaml`` plus ``trajectories/<id>/``."""
+
+    root: Path
+    config: CampaignConfig
+    trajectories: list[Trajectory]
+
+    def resolve(self, relative: str) -> str:
+        """A path from ``campaign.yaml`` made absolute (URLs are left alone)."""
+        if "://" in relative or relative.startswith("/vsi"):
+            return relative
+        return str((self.root / relative).resolve())
+
+    @property
+    def frame_count(self) -> int:
+        """Frames that will be processed."""
+        return sum(len(t.frames) for t in self.trajectories)
+
+
+def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Campaign:
+    """Read and validate a campaign folder (configuration, every trajectory, every pose log)."""
+    root = Path(root).resolve()
+    config = load_config(root)
+    traj_root = root / "trajectories"
+    if not traj_root.is_dir():
+        raise CampaignError(f"{traj_root} is missing; put each flight in trajectories/<id>/")
+    ids = sorted(p.name for p in traj_root.iterdir() if p.is_dir())
+    if trajectories:
+        unknown = sorted(set(trajectories) - set(ids))
+        if unknown:
+            raise CampaignError(f"unknown trajectories {unknown}; the campaign has {ids}")
+        ids = [i for i in ids if i in trajectories]
+    if not ids:
+        raise CampaignError(f"{traj_root} holds no trajectory folders")
+    trajs = [read_trajectory(traj_root / i, config.poses.time_offset_s) for i in ids]
+    return Campaign(root, config, trajs)
+
+
+def manifest_hash(root: str | Path) -> str:
+    """Content hash of a campaign's manifest (campaign.yaml, frames.csv and poses.csv files)."""
+    root = Path(root)
+    digest = hashlib.sha256()
+    files = [root / "campaign.yaml", *sorted((root / "trajectories").glob("*/frames.csv"))]
+    files += sorted((root / "trajectories").glob("*/poses.csv"))
+    for f in files:
+        digest.update(str(f.relative_to(root)).encode())
+        digest.update(f.read_bytes())
+    return digest.hexdigest()

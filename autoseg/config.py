@@ -1,0 +1,282 @@
+"""The ``campaign.yaml`` schema, validated with messages that name the file, the line and the fix.
+
+See docs/campaign-format.md for the format; docs/conventions.md for the meaning of every frame,
+quaternion and datum named here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from autoseg import classes
+
+CONFIG_NAME = "campaign.yaml"
+
+
+class CampaignError(ValueError):
+    """A campaign cannot be used as it is; the message says where and how to fix it."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class MountConfig(_Strict):
+    """Camera mount: ``q_body_cam`` (camera OpenCV -> body FRD) and the camera centre in body."""
+
+    quaternion_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    translation_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @field_validator("quaternion_wxyz")
+    @classmethod
+    def _unit(cls, q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+        norm = float(np.linalg.norm(q))
+        if not np.isfinite(norm) or abs(norm - 1.0) > 1e-3:
+            raise ValueError(
+                f"mount quaternion {list(q)} has norm {norm:.6f}; give a unit quaternion "
+                "(w, x, y, z), Hamilton convention, rotating camera vectors into body vectors"
+            )
+        return tuple(float(v) / norm for v in q)  # type: ignore[return-value]
+
+
+class CameraConfig(_Strict):
+    """Calibrated intrinsics (OpenCV conventions: pixel centres at integer coordinates)."""
+
+    width: int = Field(gt=0)
+    height: int = Field(gt=0)
+    fx: float = Field(gt=0)
+    fy: float = Field(gt=0)
+    cx: float
+    cy: float
+    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    mount: MountConfig = MountConfig()
+
+    @model_validator(mode="after")
+    def _principal_point_inside(self) -> CameraConfig:
+        if not (0 <= self.cx < self.width and 0 <= self.cy < self.height):
+            raise ValueError(
+                f"principal point ({self.cx}, {self.cy}) lies outside the {self.width}x"
+                f"{self.height} image; cx, cy are in pixels from the top-left pixel centre"
+            )
+        return self
+
+
+class PosesConfig(_Strict):
+    """How to read ``poses.csv``."""
+
+    attitude: Literal["body_to_ned"] = "body_to_ned"
+    altitude: Literal["orthometric", "ellipsoid", "above_takeoff"] = "orthometric"
+    geoid_height_m: float | None = None
+    time_offset_s: float = 0.0
+
+    @model_validator(mode="after")
+    def _geoid_needed(self) -> PosesConfig:
+        if self.altitude == "ellipsoid" and self.geoid_height_m is None:
+            raise ValueError(
+                "altitude 'ellipsoid' needs geoid_height_m (the geoid undulation N at the site, "
+                "e.g. from NOAA's GEOID18 or EGM2008), so that orthometric = ellipsoid - N"
+            )
+        return self
+
+
+class SourceConfig(BaseModel):
+    """One raster layer: a provider plus that provider's own options (validated by it)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    provider: str = "local"
+    path: str | None = None
+    scheme: str | None = None
+    resolution_m: float | None = Field(default=None, gt=0)
+
+    @property
+    def options(self) -> dict[str, Any]:
+        """Provider-specific options (everything except ``provider``)."""
+        data = self.model_dump(exclude_none=True)
+        data.pop("provider")
+        return data
+
+    @model_validator(mode="after")
+    def _local_needs_path(self) -> SourceConfig:
+        if self.provider == "local" and not self.path:
+            raise ValueError("provider 'local' needs `path:` (a GeoTIFF/COG, relative to the campaign)")
+        return self
+
+
+class LandcoverSource(SourceConfig):
+    """The land cover layer; ``scheme`` names its classes (see autoseg/data/classes.yaml)."""
+
+    scheme: str | None = "dynamic-world"
+
+    @field_validator("scheme")
+    @classmethod
+    def _known_scheme(cls, value: str | None) -> str | None:
+        if value is not None and value not in classes.scheme_names():
+            raise ValueError(f"unknown land cover scheme {value!r}; known: {classes.scheme_names()}")
+        return value
+
+
+class SourcesConfig(_Strict):
+    """The rasters a campaign is labelled from."""
+
+    landcover: LandcoverSource
+    elevation: SourceConfig
+    imagery: SourceConfig | None = None
+
+
+class LabelsConfig(_Strict):
+    """The ground truth's class scheme: ``cm6``/``cm5``/``cm3`` or a dataset scheme with a mapping."""
+
+    scheme: str = "cm6"
+    mapping: dict[int, str] | None = Field(
+        default=None, description="dataset id -> CM-6 class name (or 'ignore')"
+    )
+
+    @model_validator(mode="after")
+    def _scheme_or_mapping(self) -> LabelsConfig:
+        cm6 = classes.scheme("cm6")
+        if self.mapping is None:
+            if self.scheme not in classes.class_sets():
+                raise ValueError(
+                    f"labels scheme {self.scheme!r} is not one of {classes.class_sets()}; for a "
+                    "dataset scheme add `mapping: {<id>: <cm6 class or ignore>}`"
+                )
+        else:
+            for cid, name in self.mapping.items():
+                if not 0 <= cid < 255:
+                    raise ValueError(f"label id {cid} must lie in 0..254 (255 is ignore)")
+                if name != "ignore" and name not in cm6.names:
+                    raise ValueError(f"mapping {cid}: {name!r} is not a CM-6 class {list(cm6.names)}")
+        return self
+
+    def lookup_table(self, class_set: str) -> np.ndarray:
+        """256-entry table from ground-truth ids to ids of ``class_set``."""
+        if self.mapping is None:
+            if classes.class_sets().index(self.scheme) > classes.class_sets().index(class_set):
+                raise CampaignError(
+                    f"ground truth is in {self.scheme}, which cannot be evaluated as the finer "
+                    f"{class_set}; choose --class-set {self.scheme} or coarser"
+                )
+            lut = classes.lookup_table(self.scheme, class_set).copy()
+            return lut
+        cm6 = classes.scheme("cm6")
+        to_cm6 = np.full(256, classes.IGNORE, dtype=np.uint8)
+        for cid, name in self.mapping.items():
+            if name != "ignore":
+                to_cm6[cid] = cm6.id_of(name)
+        step = classes.lookup_table("cm6", class_set)
+        return np.where(to_cm6 == classes.IGNORE, classes.IGNORE, step[to_cm6]).astype(np.uint8)
+
+
+class TerrainConfig(_Strict):
+    """The camera-facing terrain window and its sampling (paper: 250 x 200 points, 10 x 8 km)."""
+
+    forward_m: float = Field(default=10_000.0, gt=0)
+    lateral_m: float = Field(default=8_000.0, gt=0)
+    n_range: int = Field(default=250, ge=8)
+    n_lateral: int = Field(default=200, ge=8)
+    near_spacing_m: float | None = Field(default=None, gt=0)
+
+
+class RefinementConfig(BaseModel):
+    """Optional land cover refinement before projection (``method: crf``, see docs/crf.md)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    method: Literal["none", "crf"] = "none"
+
+
+class CampaignConfig(_Strict):
+    """The whole ``campaign.yaml``."""
+
+    name: str = Field(min_length=1)
+    camera: CameraConfig
+    poses: PosesConfig = PosesConfig()
+    sources: SourcesConfig
+    labels: LabelsConfig | None = None
+    terrain: TerrainConfig = TerrainConfig()
+    refinement: RefinementConfig = RefinementConfig()
+    synth: dict[str, Any] | None = Field(default=None, description="generator provenance")
+
+
+class _LineLoader(yaml.SafeLoader):
+    """A YAML loader that remembers the line of every mapping key."""
+
+
+def _yaml_with_lines(text: str) -> tuple[Any, dict[tuple, int]]:
+    lines: dict[tuple, int] = {}
+    root = yaml.compose(text, Loader=_LineLoader)
+
+    def walk(node: yaml.Node, path: tuple) -> None:
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                k = key.value
+                try:
+                    k = int(k)
+                except (TypeError, ValueError):
+                    pass
+                lines[path + (k,)] = key.start_mark.line + 1
+                walk(value, path + (k,))
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                lines[path + (i,)] = item.start_mark.line + 1
+                walk(item, path + (i,))
+
+    if root is not None:
+        walk(root, ())
+    return yaml.safe_load(text), lines
+
+
+def _line_for(loc: tuple, lines: dict[tuple, int]) -> int | None:
+    loc = tuple(p for p in loc if not (isinstance(p, str) and p.startswith("function-after")))
+    while loc:
+        if loc in lines:
+            return lines[loc]
+        loc = loc[:-1]
+    return None
+
+
+def parse_config(text: str, source: str = CONFIG_NAME) -> CampaignConfig:
+    """Validate campaign YAML text; raise :class:`CampaignError` listing every problem."""
+    try:
+        data, lines = _yaml_with_lines(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{source}:{mark.line + 1}" if mark else source
+        raise CampaignError(f"{where}: not valid YAML ({exc}); fix the syntax") from exc
+    if not isinstance(data, dict):
+        raise CampaignError(f"{source}: expected a mapping of keys (name, camera, poses, sources, ...)")
+    try:
+        return CampaignConfig.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors():
+            loc = tuple(err["loc"])
+            line = _line_for(loc, lines)
+            key = ".".join(str(p) for p in loc) or "(top level)"
+            where = f"{source}:{line}" if line else source
+            msg = err["msg"].removeprefix("Value error, ")
+            if err["type"] == "missing":
+                msg = f"required key `{loc[-1]}` is missing"
+            elif err["type"] == "extra_forbidden":
+                msg = f"unknown key `{loc[-1]}`; check its spelling against docs/campaign-format.md"
+            problems.append(f"{where}: {key}: {msg}")
+        raise CampaignError("invalid campaign configuration:\n  " + "\n  ".join(problems)) from None
+
+
+def load_config(path: str | Path) -> CampaignConfig:
+    """Read and validate ``campaign.yaml`` (``path`` may be the file or the campaign folder)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / CONFIG_NAME
+    if not path.exists():
+        raise CampaignError(
+            f"{path} does not exist; a campaign folder holds campaign.yaml and trajectories/ "
+            "(see docs/campaign-format.md, or generate one with `autoseg synth`)"
+        )
+    return parse_config(path.read_text(), source=str(path))
