@@ -46,12 +46,18 @@ class ClassScheme:
             return self.ids[self.names.index(class_name)]
         except ValueError:
             raise KeyError(
-                f"scheme {self.name!r} has no class {class_name!r}; its classes are {list(self.names)}"
+                f"scheme {self.name!r} has no class {class_name!r}; "
+                f"its classes are {list(self.names)}"
             ) from None
 
     def name_of(self, class_id: int) -> str:
-        """Return the name of ``class_id``."""
-        return self.names[self.ids.index(int(class_id))]
+        """Return the name of ``class_id`` or raise a ``KeyError`` naming the known ids."""
+        try:
+            return self.names[self.ids.index(int(class_id))]
+        except ValueError:
+            raise KeyError(
+                f"scheme {self.name!r} has no class id {class_id}; its ids are {list(self.ids)}"
+            ) from None
 
     @property
     def num_classes(self) -> int:
@@ -134,6 +140,7 @@ def _with_render_codes(lut: np.ndarray, dst: ClassScheme) -> np.ndarray:
     lut = lut.copy()
     lut[SKY] = dst.id_of("sky") if dst.has_sky else IGNORE
     lut[UNKNOWN] = UNKNOWN
+    lut.flags.writeable = False  # cached by lookup_table: callers must not alter it
     return lut
 
 
@@ -144,6 +151,7 @@ def lookup_table(src: str, dst: str) -> np.ndarray:
     Mappings compose along the shortest chain in the data (``dynamic-world -> cm6 -> cm3``).
     Render codes are handled: ``SKY`` goes to ``dst``'s ``sky`` class, ``UNKNOWN`` stays 255.
     The identity is returned for ``src == dst`` (with sky passed through for ids of ``dst``).
+    The table is cached and read-only; copy it to modify it.
     """
     dst_scheme = scheme(dst)
     scheme(src)  # validate the name

@@ -84,6 +84,16 @@ def vote(projected: np.ndarray, segments: Segments, *, unknown: int = UNKNOWN) -
     Returns:
         uint8 ``(H, W)`` refined labels. Ties go to the smallest class id.
     """
+    projected = np.asarray(projected)
+    if projected.dtype != np.uint8:
+        if not np.issubdtype(projected.dtype, np.integer) or (
+            projected.size and (projected.min() < 0 or projected.max() > 255)
+        ):
+            raise ValueError(
+                f"projected labels must be uint8 class ids (0..255), got {projected.dtype} with "
+                "values outside 0..255; map them to the class set with autoseg.classes.map_labels"
+            )
+        projected = projected.astype(np.uint8)
     if projected.shape != segments.shape:
         raise ValueError(
             f"projected labels {projected.shape} and segments {segments.shape} differ in shape"
@@ -112,7 +122,7 @@ def vote(projected: np.ndarray, segments: Segments, *, unknown: int = UNKNOWN) -
         return out.reshape(projected.shape)
 
     assert segments.masks is not None
-    masks = segments.masks.reshape(segments.masks.shape[0], -1)
+    masks = segments.masks.reshape(segments.masks.shape[0], labels.size)  # N may be 0
     if masks.shape[0] == 0:
         return out.reshape(projected.shape)
     classes = np.unique(labels[voters])
