@@ -1,0 +1,24 @@
+# autoseg: the two commands a newcomer runs (see README.md).
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PYTEST_ARGS ?=
+
+.PHONY: setup demo test lint bench clean
+
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	@$(VENV)/bin/autoseg demo --workdir demo
+
+test: setup
+	@bash scripts/test.sh $(PYTEST_ARGS)
+
+lint: setup
+	@$(VENV)/bin/ruff check autoseg tasks flows tests bench
+
+bench: setup
+	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf demo .autoseg .pytest_cache

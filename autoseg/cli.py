@@ -1,0 +1,174 @@
+"""``autoseg``: the command line (thin over the Prefect flows and the library)."""
+
+from __future__ import annotations
+
+import os
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(
+    help="Semantic segmentation labels for aerial thermal frames from satellite land cover, "
+    "elevation and pose.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+
+
+class RefinerName(str, Enum):
+    """Refiners the CLI offers."""
+
+    slic = "slic"
+    felzenszwalb = "felzenszwalb"
+    none = "none"
+    sam = "sam"
+    crf = "crf"
+
+
+class ClassSetName(str, Enum):
+    """Evaluation class sets."""
+
+    cm6 = "cm6"
+    cm5 = "cm5"
+    cm3 = "cm3"
+
+
+def _quiet_prefect(verbose: bool) -> None:
+    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+    os.environ.setdefault("PREFECT_LOGGING_LEVEL", "INFO" if verbose else "WARNING")
+    os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+
+
+def _fail(message: str) -> None:
+    typer.secho(message, fg=typer.colors.RED, err=True)
+    raise typer.Exit(2)
+
+
+@app.command()
+def run(
+    campaign: Annotated[Path, typer.Argument(help="campaign folder (campaign.yaml + trajectories/)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
+    refiner: Annotated[RefinerName, typer.Option(help="projected-label refinement")] = RefinerName.slic,
+    class_set: Annotated[ClassSetName, typer.Option(help="class set of labels and metrics")] = ClassSetName.cm6,
+    trajectory: Annotated[list[str] | None, typer.Option(help="only this trajectory (repeatable)")] = None,
+    batch_size: Annotated[int, typer.Option(min=1, help="frames per Prefect task")] = 8,
+    workers: Annotated[int, typer.Option(min=1, help="concurrent frame batches")] = 2,
+    mlflow: Annotated[bool, typer.Option(help="log the run to MLflow")] = True,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="show Prefect's logs")] = False,
+) -> None:
+    """Label a campaign: project land cover into every frame, refine, evaluate, write outputs."""
+    _quiet_prefect(verbose)
+    from tqdm import tqdm
+
+    from autoseg.campaign import load_campaign
+    from autoseg.config import CampaignError
+
+    try:
+        camp = load_campaign(campaign, trajectory)
+    except CampaignError as exc:
+        _fail(str(exc))
+    from flows.campaign import campaign_flow
+    from tasks.runtime import Progress
+
+    total = camp.frame_count + sum(len(t.skipped) for t in camp.trajectories)
+    with tqdm(total=total, unit="frame", desc=camp.config.name, file=sys.stderr) as bar:
+        Progress.install(bar)
+        try:
+            result = campaign_flow(
+                str(campaign), str(out), refiner=refiner.value, class_set=class_set.value,
+                trajectories=trajectory, batch_size=batch_size, workers=workers, track=mlflow,
+            )
+        except CampaignError as exc:
+            _fail(str(exc))
+        finally:
+            Progress.install(None)
+    _print_result(result, out)
+
+
+def _print_result(result: dict, out: Path) -> None:
+    out = out.resolve()
+    f = result["frames"]
+    typer.echo(f"\nframes: {f['done']} labelled, {f['failed']} failed, {f['skipped']} skipped")
+    for tid, failures in result.get("failures", {}).items():
+        for item in failures[:5]:
+            typer.echo(f"  {tid}/{item['frame']}: {item['reason']}")
+    cs = result["class_set"]
+    for kind in ("projected", "refined"):
+        if kind in result:
+            r = result[kind]
+            typer.echo(
+                f"{kind:>9} mIoU ({cs}): dataset {r['dataset_miou']:.3f}, trajectory-averaged "
+                f"{r['trajectory_averaged_miou']:.3f}"
+            )
+    typer.echo(f"\nlabels:   {out}/<trajectory>/labels/*.png (refined), projected/*.png (raw projection)")
+    typer.echo(f"overlays: {out}/<trajectory>/overlays/*.png   samples: {out}/<trajectory>/samples.png")
+    typer.echo(f"metrics:  {out}/metrics.json, {out}/<trajectory>/metrics.json, legend {out}/legend.png")
+    if result.get("mlflow"):
+        typer.echo(f"MLflow:   {result['mlflow']}")
+
+
+@app.command()
+def validate(
+    campaign: Annotated[Path, typer.Argument(help="campaign folder")],
+) -> None:
+    """Check a campaign (configuration, pose logs, frames, rasters) without labelling it."""
+    from autoseg.campaign import load_campaign
+    from autoseg.config import CampaignError
+    from autoseg.site import area_of_interest, layer_grid, open_layer
+
+    try:
+        camp = load_campaign(campaign)
+        site = area_of_interest(camp)
+        for kind in ("landcover", "elevation"):
+            cfg = getattr(camp.config.sources, kind)
+            layer_grid(site, kind, cfg, open_layer(camp, kind, cfg))
+    except (CampaignError, ValueError) as exc:
+        _fail(str(exc))
+    typer.echo(f"campaign {camp.config.name}: {site.crs}, {len(camp.trajectories)} trajectories")
+    for t in camp.trajectories:
+        labelled = sum(f.label_path is not None for f in t.frames)
+        typer.echo(f"  {t.id}: {len(t.frames)} frames ({labelled} with ground truth), {len(t.poses.t)} poses, "
+                   f"{len(t.skipped)} skipped")
+        for s in t.skipped:
+            typer.echo(f"    skip: {s.reason}")
+
+
+@app.command()
+def synth(
+    out: Annotated[Path, typer.Argument(help="folder to write the campaign into")],
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    preset: Annotated[str, typer.Option(help="tiny | small | demo")] = "demo",
+) -> None:
+    """Generate a synthetic field campaign (terrain, satellite rasters, flights, frames, truth)."""
+    from autoseg.synth import generate_campaign
+
+    path = generate_campaign(out, seed=seed, preset=preset)
+    typer.echo(f"campaign written to {path}")
+
+
+@app.command()
+def demo(
+    workdir: Annotated[Path, typer.Option(help="where the demo campaign and outputs go")] = Path("demo"),
+    refiner: Annotated[RefinerName, typer.Option(help="projected-label refinement")] = RefinerName.slic,
+) -> None:
+    """Generate the demo campaign (once) and label it."""
+    from autoseg.synth import generate_campaign
+
+    campaign = workdir / "campaign"
+    if not (campaign / "campaign.yaml").exists():
+        typer.echo(f"generating the demo campaign in {campaign} ...")
+        generate_campaign(campaign, seed=0, preset="demo")
+    run(campaign, workdir / "out", refiner=refiner, class_set=ClassSetName.cm6, trajectory=None,
+        batch_size=8, workers=2, mlflow=True, verbose=False)
+
+
+def main() -> None:
+    """Entry point of the ``autoseg`` console script."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""Where a run's outputs go (one place, so that the CLI, flows and reports agree).
+
+```
+OUT/metrics.json                      dataset and trajectory-averaged mIoU, per-class IoU
+OUT/legend.png                        the class set's colours
+OUT/confusion_<kind>.png              confusion-matrix plots (kind: projected | refined)
+OUT/run.json                          resolved configuration, settings, MLflow run id, failures
+OUT/<trajectory>/projected/<stem>.png raw projection, palette PNG of class ids (255 unknown)
+OUT/<trajectory>/labels/<stem>.png    refined labels, palette PNG of class ids
+OUT/<trajectory>/overlays/<stem>.png  thermal frame with the refined labels blended
+OUT/<trajectory>/frames/<stem>.json   per-frame record (written last: the frame is finished)
+OUT/<trajectory>/metrics.json         the trajectory's metrics (when ground truth exists)
+OUT/<trajectory>/per_frame_miou.png   mIoU along the trajectory
+OUT/<trajectory>/samples.png          thermal | projected | refined | truth for sample frames
+```
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class OutputLayout:
+    """Paths of a run's outputs under ``root``."""
+
+    root: Path
+
+    def trajectory(self, trajectory: str) -> Path:
+        """The trajectory's output folder."""
+        return self.root / trajectory
+
+    def projected(self, trajectory: str, stem: str) -> Path:
+        """Raw projection of one frame."""
+        return self.root / trajectory / "projected" / f"{stem}.png"
+
+    def labels(self, trajectory: str, stem: str) -> Path:
+        """Refined labels of one frame."""
+        return self.root / trajectory / "labels" / f"{stem}.png"
+
+    def overlay(self, trajectory: str, stem: str) -> Path:
+        """Colour overlay of one frame."""
+        return self.root / trajectory / "overlays" / f"{stem}.png"
+
+    def record(self, trajectory: str, stem: str) -> Path:
+        """Per-frame record; its presence marks the frame finished."""
+        return self.root / trajectory / "frames" / f"{stem}.json"
+
+    def frame_complete(self, trajectory: str, stem: str) -> bool:
+        """Whether every image output of a frame exists."""
+        return all(
+            p.exists()
+            for p in (self.projected(trajectory, stem), self.labels(trajectory, stem), self.overlay(trajectory, stem))
+        )
+
+    def trajectory_metrics(self, trajectory: str) -> Path:
+        """The trajectory's metrics JSON."""
+        return self.root / trajectory / "metrics.json"
+
+    def per_frame_plot(self, trajectory: str) -> Path:
+        """mIoU-along-the-trajectory plot."""
+        return self.root / trajectory / "per_frame_miou.png"
+
+    def samples(self, trajectory: str) -> Path:
+        """Strip of sample frames."""
+        return self.root / trajectory / "samples.png"
+
+    @property
+    def metrics(self) -> Path:
+        """Campaign metrics JSON."""
+        return self.root / "metrics.json"
+
+    @property
+    def legend(self) -> Path:
+        """Legend image."""
+        return self.root / "legend.png"
+
+    @property
+    def run_record(self) -> Path:
+        """Run description JSON."""
+        return self.root / "run.json"
+
+    def confusion_plot(self, kind: str) -> Path:
+        """Confusion-matrix plot of ``kind`` (projected | refined)."""
+        return self.root / f"confusion_{kind}.png"

@@ -1,0 +1,251 @@
+"""Labelling frames: pose -> camera-facing mesh -> render -> map to class set -> refine.
+
+:class:`FrameLabeler` holds everything that is built once per worker — the terrain, the camera,
+the off-screen renderer (its GL context) and the mask generator — and labels one frame at a time
+(Steps 2 and 3 of the paper). :func:`label_frames` runs a batch of frames of one trajectory and
+writes their outputs (see :mod:`autoseg.layout`); it never lets one bad frame stop the batch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from autoseg import classes, thermal
+from autoseg.campaign import Frame, FramePose
+from autoseg.config import CampaignConfig
+from autoseg.geo.camera import CameraModel, CameraMount
+from autoseg.geo.pose import camera_pose
+from autoseg.geo.utm import MapFrame
+from autoseg.layout import OutputLayout
+from autoseg.metrics import confusion_matrix
+from autoseg.outputs import overlay, read_label_png, write_json, write_label_png, write_png_rgb
+from autoseg.refine.registry import LabelRefiner, make_refiner
+from autoseg.render import LabelRenderer
+from autoseg.terrain import MeshSpec, SemanticTerrain, build_mesh
+
+
+@dataclass(frozen=True)
+class LabelSettings:
+    """What a run produces: the refiner (mask generator) and the class set of the labels."""
+
+    refiner: str = "slic"
+    class_set: str = "cm6"
+    refiner_options: dict[str, Any] = field(default_factory=dict)
+
+    def fingerprint(self, extra: str = "") -> str:
+        """A short hash naming these settings (stored with every finished frame)."""
+        text = json.dumps(asdict(self), sort_keys=True, default=str) + extra
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def camera_from_config(config: CampaignConfig) -> tuple[CameraModel, CameraMount]:
+    """The camera model and mount described by ``campaign.yaml``."""
+    cam = config.camera
+    model = CameraModel(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.distortion)
+    mount = CameraMount(cam.mount.quaternion_wxyz, cam.mount.translation_m)
+    return model, mount
+
+
+def mesh_spec_from_config(config: CampaignConfig) -> MeshSpec:
+    """The terrain window and sampling of ``campaign.yaml`` (``terrain:``)."""
+    t = config.terrain
+    return MeshSpec(
+        forward_m=t.forward_m,
+        lateral_m=t.lateral_m,
+        n_range=t.n_range,
+        n_lateral=t.n_lateral,
+        near_spacing_m=t.near_spacing_m,
+    )
+
+
+@dataclass
+class LabeledFrame:
+    """One frame's results: the preprocessed thermal image and its labels in the class set."""
+
+    thermal8: np.ndarray
+    projected: np.ndarray
+    refined: np.ndarray
+    timings: dict[str, float]
+
+
+class FrameLabeler:
+    """Labels frames of one campaign; build once per worker thread and reuse (GL context)."""
+
+    def __init__(
+        self,
+        terrain: SemanticTerrain,
+        camera: CameraModel,
+        mount: CameraMount,
+        map_frame: MapFrame,
+        *,
+        landcover_scheme: str,
+        settings: LabelSettings,
+        mesh_spec: MeshSpec | None = None,
+        refiner: LabelRefiner | None = None,
+    ) -> None:
+        """Create the renderer and the refiner (the expensive, reusable parts)."""
+        self.terrain = terrain
+        self.camera = camera
+        self.mount = mount
+        self.map_frame = map_frame
+        self.settings = settings
+        self.mesh_spec = mesh_spec or MeshSpec()
+        self.scheme = classes.scheme(settings.class_set)
+        self.lut = classes.lookup_table(landcover_scheme, settings.class_set)
+        self.refiner = refiner or make_refiner(settings.refiner, **settings.refiner_options)
+        self.renderer = LabelRenderer(camera)
+
+    def project(self, pose: FramePose) -> tuple[np.ndarray, dict[str, float]]:
+        """Projected labels (class-set ids, 255 unknown) for a pose, with stage timings."""
+        t0 = time.perf_counter()
+        cam_pose = camera_pose(pose.lat, pose.lon, pose.height, pose.q_ned_body, self.mount, self.map_frame)
+        mesh = build_mesh(self.terrain, cam_pose, self.camera, self.mesh_spec)
+        t1 = time.perf_counter()
+        result = self.renderer.render(mesh, cam_pose)
+        t2 = time.perf_counter()
+        projected = self.lut[result.labels]
+        return projected, {"mesh_s": t1 - t0, "render_s": t2 - t1}
+
+    def label(self, frame: np.ndarray, pose: FramePose) -> LabeledFrame:
+        """Label one raw thermal frame taken at ``pose``."""
+        if frame.shape != (self.camera.height, self.camera.width):
+            raise ValueError(
+                f"frame is {frame.shape[1]}x{frame.shape[0]} but the camera in campaign.yaml is "
+                f"{self.camera.width}x{self.camera.height}; fix camera.width/height"
+            )
+        t0 = time.perf_counter()
+        image8 = thermal.preprocess(frame)
+        t1 = time.perf_counter()
+        projected, timings = self.project(pose)
+        t2 = time.perf_counter()
+        refined = self.refiner.refine(image8, projected)
+        t3 = time.perf_counter()
+        timings.update(preprocess_s=t1 - t0, refine_s=t3 - t2, total_s=t3 - t0)
+        return LabeledFrame(image8, projected, refined, timings)
+
+    def close(self) -> None:
+        """Release the GL context."""
+        self.renderer.close()
+
+    def __enter__(self) -> FrameLabeler:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass
+class FrameOutcome:
+    """What happened to one frame (JSON-friendly)."""
+
+    trajectory: str
+    stem: str
+    status: str  # "done" | "reused" | "failed"
+    reason: str | None = None
+    confusion_projected: list[list[int]] | None = None
+    confusion_refined: list[list[int]] | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def matrices(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The confusion matrices as arrays (None without ground truth)."""
+        cp = None if self.confusion_projected is None else np.asarray(self.confusion_projected, np.int64)
+        cr = None if self.confusion_refined is None else np.asarray(self.confusion_refined, np.int64)
+        return cp, cr
+
+
+def _read_truth(frame: Frame, lut: np.ndarray, shape: tuple[int, int]) -> np.ndarray | None:
+    if frame.label_path is None:
+        return None
+    truth = read_label_png(frame.label_path)
+    if truth.shape != shape:
+        raise ValueError(
+            f"ground truth {frame.label_path} is {truth.shape[1]}x{truth.shape[0]}, the frame "
+            f"{shape[1]}x{shape[0]}; labels must be in the raw frame geometry"
+        )
+    return lut[truth]
+
+
+def label_frames(
+    labeler: FrameLabeler,
+    trajectory: str,
+    frames: list[Frame],
+    poses: list[FramePose],
+    layout: OutputLayout,
+    *,
+    truth_lut: np.ndarray | None,
+    fingerprint: str,
+    on_frame: Callable[[FrameOutcome], None] | None = None,
+) -> list[FrameOutcome]:
+    """Label a batch of frames and write their outputs; finished frames are reused.
+
+    A frame is finished when its record (``frames/<stem>.json``, written last and atomically)
+    carries the same settings ``fingerprint``. Errors in one frame are recorded in its outcome
+    (``status="failed"``) and the batch goes on.
+    """
+    scheme = labeler.scheme
+    n = scheme.num_classes
+    outcomes: list[FrameOutcome] = []
+    for frame, pose in zip(frames, poses, strict=True):
+        record = layout.record(trajectory, frame.stem)
+        outcome: FrameOutcome | None = None
+        if record.exists():
+            try:
+                data = json.loads(record.read_text())
+                if data.get("fingerprint") == fingerprint and layout.frame_complete(trajectory, frame.stem):
+                    data.pop("fingerprint")
+                    outcome = FrameOutcome(**{**data, "status": "reused"})
+            except (json.JSONDecodeError, TypeError):
+                outcome = None  # a damaged record: redo the frame
+        if outcome is None:
+            try:
+                raw = thermal.read_frame(frame.path)
+                result = labeler.label(raw, pose)
+                write_label_png(layout.projected(trajectory, frame.stem), result.projected, scheme)
+                write_label_png(layout.labels(trajectory, frame.stem), result.refined, scheme)
+                write_png_rgb(
+                    layout.overlay(trajectory, frame.stem), overlay(result.thermal8, result.refined, scheme)
+                )
+                cp = cr = None
+                if truth_lut is not None:
+                    truth = _read_truth(frame, truth_lut, result.refined.shape)
+                    if truth is not None:
+                        cp = confusion_matrix(result.projected, truth, n).tolist()
+                        cr = confusion_matrix(result.refined, truth, n).tolist()
+                outcome = FrameOutcome(trajectory, frame.stem, "done", None, cp, cr, result.timings)
+                write_json(record, {**asdict(outcome), "fingerprint": fingerprint})
+            except Exception as exc:  # one bad frame never stops the batch
+                reason = f"{frame.path}: {type(exc).__name__}: {exc}"
+                outcome = FrameOutcome(trajectory, frame.stem, "failed", reason)
+                outcome.timings["traceback"] = traceback.format_exc(limit=3)  # type: ignore[assignment]
+        outcomes.append(outcome)
+        if on_frame is not None:
+            on_frame(outcome)
+    return outcomes
+
+
+class LabelerCache:
+    """One :class:`FrameLabeler` per (thread, key): GL contexts are bound to their thread."""
+
+    def __init__(self) -> None:
+        """Start empty."""
+        self._local = threading.local()
+
+    def get(self, key: str, build: Callable[[], FrameLabeler]) -> FrameLabeler:
+        """The thread's labeler for ``key``, built on first use (older ones are closed)."""
+        cached = getattr(self._local, "entry", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        if cached is not None:
+            cached[1].close()
+        labeler = build()
+        self._local.entry = (key, labeler)
+        return labeler

@@ -1,0 +1,153 @@
+"""The campaign flow: validate, prepare the terrain, one subflow per trajectory, report.
+
+Read top to bottom, it is the whole pipeline of the paper (Steps 1-3 plus evaluation):
+
+1. validate the campaign (configuration, pose logs, frames) — bad input fails here, before work;
+2. prepare the terrain: land cover and elevation onto the campaign's UTM grid (cached);
+3. for each trajectory, a ``label-trajectory`` subflow labels frames in batches and writes the
+   outputs, metrics and a nested MLflow run;
+4. the campaign's metrics (dataset and trajectory-averaged mIoU), plots, legend, ``run.json``,
+   the MLflow parent run and a Prefect markdown artifact.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Literal
+
+from prefect import flow, get_run_logger
+from prefect.artifacts import create_markdown_artifact
+from prefect.task_runners import ThreadPoolTaskRunner
+
+from autoseg.campaign import manifest_hash
+from autoseg.layout import OutputLayout
+from autoseg.outputs import write_json
+from autoseg.pipeline import LabelSettings
+from flows.trajectory import trajectory_flow
+from tasks import runtime, tracking
+from tasks.reporting import metric_names, report_campaign_task
+from tasks.terrain import prepare_terrain_task
+
+Refiner = Literal["slic", "felzenszwalb", "none", "sam", "crf"]
+ClassSet = Literal["cm6", "cm5", "cm3"]
+
+
+def markdown_table(result: dict, trajectories: list[dict], mlflow_link: str | None) -> str:
+    """Per-trajectory mIoU as a markdown table (the Prefect artifact)."""
+    cs = result["class_set"]
+    lines = [f"### mIoU per trajectory ({cs}, refiner {result['refiner']})", "",
+             "| trajectory | frames | failed | skipped | projected mIoU | refined mIoU |",
+             "|---|---:|---:|---:|---:|---:|"]
+
+    def fmt(t: dict, kind: str) -> str:
+        v = t.get(kind, {}).get("miou")
+        return "-" if v is None else f"{v:.3f}"
+
+    for t in trajectories:
+        f = t["frames"]
+        lines.append(f"| {t['trajectory']} | {f['done']} | {f['failed']} | {f['skipped']} | "
+                     f"{fmt(t, 'projected')} | {fmt(t, 'refined')} |")
+    for kind in ("projected", "refined"):
+        if kind in result:
+            r = result[kind]
+            lines.append(f"\n**{kind}**: dataset mIoU {r['dataset_miou'] or float('nan'):.3f}, "
+                         f"trajectory-averaged {r['trajectory_averaged_miou'] or float('nan'):.3f}")
+    if mlflow_link:
+        lines.append(f"\nMLflow: {mlflow_link}")
+    return "\n".join(lines)
+
+
+@flow(name="label-campaign", flow_run_name="{campaign}")
+def campaign_flow(
+    campaign: str,
+    out: str,
+    refiner: Refiner = "slic",
+    class_set: ClassSet = "cm6",
+    trajectories: list[str] | None = None,
+    batch_size: int = 8,
+    workers: int = 2,
+    experiment: str | None = None,
+    track: bool = True,
+) -> dict:
+    """Label a field campaign's thermal frames and evaluate them against ground truth.
+
+    Args:
+        campaign: path of the campaign folder (holds campaign.yaml and trajectories/).
+        out: output folder (created; a rerun skips finished frames).
+        refiner: how projected labels are refined: slic | felzenszwalb | none | sam | crf.
+        class_set: class set of the labels and metrics: cm6 | cm5 | cm3.
+        trajectories: only these trajectory ids (default: all).
+        batch_size: frames per task (thousands of one-frame tasks overload Prefect).
+        workers: frame batches labelled concurrently (threads, each with its own GL context).
+        experiment: MLflow experiment name (default: the campaign's name).
+        track: log to MLflow.
+    """
+    logger = get_run_logger()
+    campaign_dir = str(Path(campaign).resolve())
+    out_dir = Path(out).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    camp = runtime.campaign(campaign_dir, trajectories)
+    ids = [t.id for t in camp.trajectories]
+    logger.info("campaign %s: %d trajectories, %d frames", camp.config.name, len(ids), camp.frame_count)
+
+    terrain_dir = prepare_terrain_task(campaign_dir)
+    settings = LabelSettings(refiner=refiner, class_set=class_set)
+    fingerprint = settings.fingerprint(extra=manifest_hash(campaign_dir) + terrain_dir)
+    settings_dict = {"refiner": refiner, "class_set": class_set, "refiner_options": {}}
+
+    experiment = experiment or camp.config.name
+    parent = None
+    if track:
+        params = tracking.flatten(camp.config.model_dump(mode="json", exclude={"synth"}))
+        params.update({"run.refiner": refiner, "run.class_set": class_set, "run.campaign": campaign_dir,
+                       "run.out": str(out_dir), "run.terrain": terrain_dir})
+        parent = tracking.start_run(experiment, f"{camp.config.name}-{refiner}-{class_set}",
+                                    params=params, tags={"autoseg.level": "campaign"})
+
+    runner = ThreadPoolTaskRunner(max_workers=max(1, workers))
+    summaries = []
+    status = "FAILED"
+    try:
+        for tid in ids:
+            summaries.append(
+                trajectory_flow.with_options(task_runner=runner)(
+                    campaign_dir, tid, str(out_dir), terrain_dir, settings_dict, fingerprint,
+                    batch_size=batch_size, experiment=experiment if track else None, parent_run_id=parent,
+                )
+            )
+        result = report_campaign_task(str(out_dir), class_set, refiner, summaries)
+        status = "FINISHED"
+    finally:
+        if parent and status == "FAILED":
+            tracking.end_run(parent, status)
+    layout = OutputLayout(out_dir)
+    result["trajectories"] = {
+        s["trajectory"]: {k: s[k] for k in ("frames", "projected", "refined", "mlflow_run_id") if k in s}
+        for s in summaries
+    }
+    link = None
+    if parent:
+        link = tracking.run_url(parent)
+        result["mlflow_run_id"] = parent
+        result["mlflow"] = link
+    run_record = {"campaign": campaign_dir, "out": str(out_dir), "settings": settings_dict,
+                  "terrain": terrain_dir, "fingerprint": fingerprint, "mlflow_run_id": parent,
+                  "mlflow_tracking_uri": tracking.tracking_uri() if track else None,
+                  "config": json.loads(camp.config.model_dump_json())}
+    write_json(layout.run_record, run_record)
+    write_json(layout.metrics, result)
+    if parent:
+        metrics = {f"frames_{k}": float(v) for k, v in result["frames"].items()}
+        for kind in ("projected", "refined"):
+            if kind in result:
+                metrics.update(metric_names(result[kind], kind, class_set))
+        tracking.log_metrics(parent, metrics)
+        files = [layout.metrics, layout.run_record, layout.legend, layout.confusion_plot("projected"),
+                 layout.confusion_plot("refined")]
+        files += [layout.samples(t) for t in ids]
+        tracking.log_artifacts(parent, files)
+        tracking.end_run(parent, "FINISHED")
+    create_markdown_artifact(markdown=markdown_table(result, summaries, link), key="autoseg-miou",
+                             description=f"autoseg mIoU for {camp.config.name}")
+    return result

@@ -1,0 +1,66 @@
+"""The trajectory flow: frames in batches -> labels, overlays, metrics; a nested MLflow run."""
+
+from __future__ import annotations
+
+from prefect import flow, get_run_logger
+
+from autoseg.layout import OutputLayout
+from tasks import runtime, tracking
+from tasks.labeling import label_batch_task
+from tasks.reporting import metric_names, report_trajectory_task
+
+
+def batches(items: list[int], size: int) -> list[list[int]]:
+    """Consecutive chunks of at most ``size`` items."""
+    return [items[i : i + size] for i in range(0, len(items), size)]
+
+
+@flow(name="label-trajectory", flow_run_name="{trajectory_id}", validate_parameters=False)
+def trajectory_flow(
+    campaign_dir: str,
+    trajectory_id: str,
+    out_dir: str,
+    terrain_dir: str,
+    settings: dict,
+    fingerprint: str,
+    batch_size: int = 8,
+    experiment: str | None = None,
+    parent_run_id: str | None = None,
+) -> dict:
+    """Label every frame of one trajectory (batches run on the flow's task runner)."""
+    logger = get_run_logger()
+    camp = runtime.campaign(campaign_dir)
+    traj = next(t for t in camp.trajectories if t.id == trajectory_id)
+    for s in traj.skipped:
+        logger.warning("skipping frame %s: %s", s.frame.stem, s.reason)
+    skipped = [{"frame": s.frame.stem, "reason": s.reason} for s in traj.skipped]
+    runtime.Progress.advance(len(skipped))
+    futures = [
+        label_batch_task.submit(campaign_dir, trajectory_id, chunk, out_dir, terrain_dir, settings, fingerprint)
+        for chunk in batches([f.index for f in traj.frames], batch_size)
+    ]
+    outcomes = [o for f in futures for o in f.result()]
+    summary = report_trajectory_task(campaign_dir, trajectory_id, out_dir, settings["class_set"], outcomes, skipped)
+    logger.info(
+        "%s: %d done, %d failed, %d skipped%s", trajectory_id, summary["frames"]["done"],
+        summary["frames"]["failed"], summary["frames"]["skipped"],
+        "".join(f", {k} mIoU {summary[k]['miou']:.3f}" for k in ("projected", "refined")
+                if k in summary and summary[k]["miou"] is not None),
+    )
+    if experiment and parent_run_id:
+        layout = OutputLayout(__import__("pathlib").Path(out_dir))
+        run_id = tracking.start_run(
+            experiment, trajectory_id, parent_run_id=parent_run_id,
+            params={"trajectory": trajectory_id, "refiner": settings["refiner"], "class_set": settings["class_set"]},
+            tags={"autoseg.level": "trajectory"},
+        )
+        metrics = {f"frames_{k}": float(v) for k, v in summary["frames"].items()}
+        for kind in ("projected", "refined"):
+            if kind in summary:
+                metrics.update(metric_names(summary[kind], kind, settings["class_set"]))
+        tracking.log_metrics(run_id, metrics)
+        tracking.log_artifacts(run_id, [layout.trajectory_metrics(trajectory_id), layout.per_frame_plot(trajectory_id),
+                                        layout.samples(trajectory_id)])
+        tracking.end_run(run_id, "FINISHED")
+        summary["mlflow_run_id"] = run_id
+    return summary

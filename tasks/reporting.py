@@ -1,0 +1,123 @@
+"""Prefect task: a trajectory's or a campaign's metrics, plots and sample strips on disk."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from prefect import task
+from prefect.cache_policies import NO_CACHE
+
+from autoseg import classes, thermal
+from autoseg.layout import OutputLayout
+from autoseg.metrics import ConfusionAccumulator, mean_iou, summarize
+from autoseg.outputs import read_label_png, sample_strip, write_json, write_png_rgb
+from autoseg.pipeline import FrameOutcome
+from autoseg.plots import confusion_matrix_figure, per_frame_miou_plot
+
+
+def metric_names(summary: dict, kind: str, class_set: str, *, per_class: bool = True) -> dict:
+    """MLflow metric names for a summary: ``{kind}_mIoU_{set}``, ``{kind}_IoU_{set}_{class}``."""
+    out = {}
+    if "miou" in summary:  # one trajectory
+        out[f"{kind}_mIoU_{class_set}"] = summary["miou"]
+    else:
+        out[f"{kind}_mIoU_{class_set}"] = summary["dataset_miou"]
+        out[f"{kind}_dataset_mIoU_{class_set}"] = summary["dataset_miou"]
+        out[f"{kind}_trajavg_mIoU_{class_set}"] = summary["trajectory_averaged_miou"]
+    if per_class:
+        for name, value in summary["iou"].items():
+            out[f"{kind}_IoU_{class_set}_{name}"] = value
+    return out
+
+
+def accumulate(outcomes: list[FrameOutcome], num_classes: int) -> dict[str, ConfusionAccumulator]:
+    """Projected and refined confusion matrices summed over outcomes with ground truth."""
+    acc = {k: ConfusionAccumulator(num_classes) for k in ("projected", "refined")}
+    for o in outcomes:
+        cp, cr = o.matrices()
+        if cp is not None and cr is not None:
+            acc["projected"].add_matrix(cp)
+            acc["refined"].add_matrix(cr)
+    return acc
+
+
+@task(name="report-trajectory", cache_policy=NO_CACHE)
+def report_trajectory_task(
+    campaign_dir: str, trajectory_id: str, out_dir: str, class_set: str, outcomes: list[dict],
+    skipped: list[dict], samples: int = 4,
+) -> dict:
+    """Write the trajectory's metrics.json, per-frame mIoU plot and sample strip."""
+    from tasks import runtime
+
+    scheme = classes.scheme(class_set)
+    layout = OutputLayout(Path(out_dir))
+    results = [FrameOutcome(**o) for o in outcomes]
+    acc = accumulate(results, scheme.num_classes)
+    done = [o for o in results if o.status in ("done", "reused")]
+    failed = [o for o in results if o.status == "failed"]
+    summary: dict = {
+        "trajectory": trajectory_id,
+        "class_set": class_set,
+        "frames": {"done": len(done), "failed": len(failed), "skipped": len(skipped),
+                   "with_ground_truth": acc["refined"].frames},
+        "failures": [{"frame": o.stem, "reason": o.reason} for o in failed] + skipped,
+    }
+    with_truth = [o for o in done if o.confusion_refined is not None]
+    if with_truth:
+        for kind in ("projected", "refined"):
+            summary[kind] = summarize({trajectory_id: acc[kind]}, scheme.names)["trajectories"][trajectory_id]
+        per_frame = {
+            "frame": [o.stem for o in with_truth],
+            "projected": [mean_iou(o.matrices()[0]) for o in with_truth],
+            "refined": [mean_iou(o.matrices()[1]) for o in with_truth],
+        }
+        summary["per_frame_miou"] = per_frame
+        per_frame_miou_plot(per_frame["frame"], per_frame["projected"], per_frame["refined"],
+                            layout.per_frame_plot(trajectory_id), title=f"{trajectory_id}: mIoU per frame ({class_set})")
+        summary["confusion"] = {k: acc[k].matrix.tolist() for k in acc}
+    if done:
+        camp = runtime.campaign(campaign_dir)
+        traj = next(t for t in camp.trajectories if t.id == trajectory_id)
+        by_stem = {f.stem: f for f in traj.frames}
+        picks = [done[i] for i in np.unique(np.linspace(0, len(done) - 1, min(samples, len(done))).astype(int))]
+        truth_lut = camp.config.labels.lookup_table(class_set) if camp.config.labels else None
+        rows = []
+        for o in picks:
+            frame = by_stem[o.stem]
+            image8 = thermal.preprocess(thermal.read_frame(frame.path))
+            truth = None
+            if truth_lut is not None and frame.label_path is not None:
+                truth = truth_lut[read_label_png(frame.label_path)]
+            rows.append(sample_strip(image8, read_label_png(layout.projected(trajectory_id, o.stem)),
+                                     read_label_png(layout.labels(trajectory_id, o.stem)), truth, scheme))
+        width = max(r.shape[1] for r in rows)
+        rows = [np.pad(r, ((0, 4), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
+        write_png_rgb(layout.samples(trajectory_id), np.concatenate(rows, axis=0))
+    write_json(layout.trajectory_metrics(trajectory_id), summary)
+    return summary
+
+
+@task(name="report-campaign", cache_policy=NO_CACHE)
+def report_campaign_task(out_dir: str, class_set: str, refiner: str, trajectories: list[dict]) -> dict:
+    """Write OUT/metrics.json (dataset and trajectory-averaged mIoU) and the confusion plots."""
+    from autoseg.outputs import write_legend
+
+    scheme = classes.scheme(class_set)
+    layout = OutputLayout(Path(out_dir))
+    write_legend(layout.legend, scheme)
+    result: dict = {
+        "class_set": class_set,
+        "refiner": refiner,
+        "frames": {k: sum(t["frames"][k] for t in trajectories) for k in ("done", "failed", "skipped", "with_ground_truth")},
+        "failures": {t["trajectory"]: t["failures"] for t in trajectories if t["failures"]},
+    }
+    with_truth = {t["trajectory"]: t for t in trajectories if "confusion" in t}
+    for kind in ("projected", "refined"):
+        if with_truth:
+            mats = {tid: np.asarray(t["confusion"][kind]) for tid, t in with_truth.items()}
+            result[kind] = summarize(mats, scheme.names)
+            confusion_matrix_figure(np.asarray(result[kind]["confusion_matrix"]), scheme.names,
+                                    path=layout.confusion_plot(kind), title=f"{kind} labels ({class_set})")
+    write_json(layout.metrics, result)
+    return result

@@ -1,0 +1,68 @@
+"""Process-wide state the tasks share: settings from the environment, caches, progress.
+
+Heavy objects (the campaign index, the prepared terrain, one labeler with its GL context per
+thread) are built once per worker process and reused by every task that runs there.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from functools import lru_cache
+from pathlib import Path
+
+from autoseg.campaign import Campaign, load_campaign
+from autoseg.pipeline import LabelerCache
+from autoseg.site import load_prepared_terrain
+
+
+def autoseg_home() -> Path:
+    """``$AUTOSEG_HOME`` (default ``./.autoseg``): local MLflow store, Prefect results."""
+    return Path(os.environ.get("AUTOSEG_HOME", ".autoseg")).resolve()
+
+
+def cache_dir() -> Path:
+    """``$AUTOSEG_CACHE_DIR`` (default ``$AUTOSEG_HOME/cache``): acquired and prepared rasters."""
+    value = os.environ.get("AUTOSEG_CACHE_DIR")
+    return Path(value).resolve() if value else autoseg_home() / "cache"
+
+
+@lru_cache(maxsize=8)
+def _campaign(root: str, trajectories: tuple[str, ...] | None, stamp: float) -> Campaign:
+    return load_campaign(root, list(trajectories) if trajectories else None)
+
+
+def campaign(root: str, trajectories: list[str] | None = None) -> Campaign:
+    """The campaign at ``root``, read once per process (reread when campaign.yaml changes)."""
+    stamp = (Path(root) / "campaign.yaml").stat().st_mtime
+    return _campaign(str(Path(root).resolve()), tuple(trajectories) if trajectories else None, stamp)
+
+
+@lru_cache(maxsize=2)
+def terrain(folder: str):
+    """The prepared terrain stored in ``folder``, loaded once per process."""
+    return load_prepared_terrain(folder)
+
+
+LABELERS = LabelerCache()
+
+
+class Progress:
+    """A process-wide progress hook (the CLI installs a tqdm bar; flows only call ``advance``)."""
+
+    _lock = threading.Lock()
+    _bar = None
+
+    @classmethod
+    def install(cls, bar) -> None:  # noqa: ANN001 (tqdm or anything with update/set_postfix_str)
+        """Use ``bar`` for progress (None to remove)."""
+        cls._bar = bar
+
+    @classmethod
+    def advance(cls, n: int = 1, status: str | None = None) -> None:
+        """Count ``n`` finished frames."""
+        with cls._lock:
+            if cls._bar is not None:
+                cls._bar.update(n)
+                if status:
+                    cls._bar.set_postfix_str(status, refresh=False)

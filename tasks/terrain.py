@@ -1,0 +1,29 @@
+"""Prefect task: read and prepare the campaign's terrain (land cover + elevation on UTM)."""
+
+from __future__ import annotations
+
+from prefect import get_run_logger, task
+from prefect.cache_policies import NO_CACHE
+
+from autoseg.site import area_of_interest, prepare_terrain
+from tasks import runtime
+
+
+@task(name="prepare-terrain", cache_policy=NO_CACHE, retries=2, retry_delay_seconds=[5, 30])
+def prepare_terrain_task(campaign_dir: str) -> str:
+    """Prepare (or reuse) the terrain of a campaign; returns the folder holding it.
+
+    The folder is keyed by the sources and grids (see :func:`autoseg.site.terrain_key`), so a
+    rerun or a second campaign over the same area with the same sources reads nothing.
+    """
+    logger = get_run_logger()
+    camp = runtime.campaign(campaign_dir)
+    site = area_of_interest(camp)
+    folder = prepare_terrain(camp, runtime.cache_dir(), site=site)
+    _, meta = runtime.terrain(str(folder))
+    logger.info(
+        "terrain %s: %s, land cover %.1f m (%.0f%% covered), elevation %.1f m (%.0f%% covered)",
+        folder.name, meta["crs"], meta["landcover_resolution_m"], 100 * meta["landcover_coverage"],
+        meta["elevation_resolution_m"], 100 * meta["elevation_coverage"],
+    )
+    return str(folder)

@@ -1,0 +1,122 @@
+"""MLflow logging: one run per campaign run, a nested run per trajectory.
+
+The tracking store is ``$MLFLOW_TRACKING_URI`` when set, else a local SQLite store
+``$AUTOSEG_HOME/mlflow.db`` with artifacts under ``$AUTOSEG_HOME/mlartifacts``. The client API
+with explicit run ids is used throughout (no fluent "active run" state), so logging is safe from
+any thread or process.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from mlflow.entities import Metric, Param, RunTag
+from mlflow.tracking import MlflowClient
+
+from tasks import runtime
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+
+
+def tracking_uri() -> str:
+    """The tracking URI in use (see module docstring)."""
+    uri = os.environ.get("MLFLOW_TRACKING_URI")
+    if uri:
+        return uri
+    home = runtime.autoseg_home()
+    home.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{home / 'mlflow.db'}"
+
+
+def client() -> MlflowClient:
+    """A client for :func:`tracking_uri`."""
+    return MlflowClient(tracking_uri=tracking_uri())
+
+
+def experiment_id(name: str) -> str:
+    """The id of experiment ``name``, created if needed (local artifact folder by default)."""
+    c = client()
+    exp = c.get_experiment_by_name(name)
+    if exp is not None:
+        return exp.experiment_id
+    location = None
+    if not os.environ.get("MLFLOW_TRACKING_URI"):
+        location = (runtime.autoseg_home() / "mlartifacts" / name).as_uri()
+    try:
+        return c.create_experiment(name, artifact_location=location)
+    except Exception:  # created concurrently by another process
+        exp = c.get_experiment_by_name(name)
+        if exp is None:
+            raise
+        return exp.experiment_id
+
+
+def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """Nested configuration -> ``{"camera.fx": "512.0", ...}`` (MLflow parameters)."""
+    out: dict[str, str] = {}
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, name + "."))
+        elif value is not None:
+            out[name] = str(value)[:6000]
+    return out
+
+
+def _log(run_id: str, params: Mapping[str, str] = {}, metrics: Mapping[str, float] = {}) -> None:
+    c = client()
+    p = [Param(k, v) for k, v in params.items()]
+    m = [Metric(k, float(v), 0, 0) for k, v in metrics.items() if v is not None and math.isfinite(v)]
+    for i in range(0, max(len(p), len(m), 1), 100):
+        c.log_batch(run_id, metrics=m[i : i + 100], params=p[i : i + 100])
+
+
+def start_run(
+    experiment: str,
+    run_name: str,
+    *,
+    params: Mapping[str, str] | None = None,
+    tags: Mapping[str, str] | None = None,
+    parent_run_id: str | None = None,
+) -> str:
+    """Create a run (nested under ``parent_run_id`` if given) and return its id."""
+    c = client()
+    all_tags = dict(tags or {})
+    all_tags["mlflow.runName"] = run_name
+    if parent_run_id:
+        all_tags["mlflow.parentRunId"] = parent_run_id
+    run = c.create_run(experiment_id(experiment), tags=[RunTag(k, v) for k, v in all_tags.items()])
+    if params:
+        _log(run.info.run_id, params=params)
+    return run.info.run_id
+
+
+def log_metrics(run_id: str, metrics: Mapping[str, float | None]) -> None:
+    """Log finite metrics (None / NaN are skipped)."""
+    _log(run_id, metrics={k: v for k, v in metrics.items() if v is not None})
+
+
+def log_artifacts(run_id: str, paths: list[Path], artifact_path: str | None = None) -> None:
+    """Upload files that exist."""
+    c = client()
+    for p in paths:
+        if Path(p).exists():
+            c.log_artifact(run_id, str(p), artifact_path)
+
+
+def end_run(run_id: str, status: str = "FINISHED") -> None:
+    """Terminate a run (FINISHED or FAILED)."""
+    client().set_terminated(run_id, status)
+
+
+def run_url(run_id: str) -> str:
+    """Where to look at a run: the server URL for http stores, else how to start the UI."""
+    uri = tracking_uri()
+    run = client().get_run(run_id)
+    if uri.startswith("http"):
+        return f"{uri.rstrip('/')}/#/experiments/{run.info.experiment_id}/runs/{run_id}"
+    return f"mlflow ui --backend-store-uri {uri}  (experiment {run.info.experiment_id}, run {run_id})"
