@@ -1,0 +1,146 @@
+"""The ``crf`` frame refiner: a dense CRF in the image domain, conditioned on the thermal frame.
+
+A :class:`autoseg.refine.registry.LabelRefiner` (``refine(image, projected) -> labels``): it needs
+the projected labels themselves, not only segments, so it is not a mask generator.
+
+* **Unary** from the projected labels: each pixel's projected class gets a confidence that falls
+  near projected class boundaries, where a pose error misplaces labels, and rises away from them::
+
+      c(d) = c_min + (c_max - c_min) * (1 - exp(-d / width))
+
+  with ``d`` the Euclidean distance (pixels) to the nearest boundary between two known projected
+  classes; the other classes share ``1 - c``. Unknown pixels (255) get a uniform unary and stay
+  255 in the output (the refiner never guesses a class the projection did not give).
+* **Pairwise**: the generalised kernel of :mod:`autoseg.crf.dense` with one band, the
+  preprocessed 8-bit thermal frame, so the bilateral kernel snaps misplaced boundaries onto
+  thermal edges. Parameters come from a preset (default ``thermal-frame``) or are given.
+
+The output has the projected labels' class ids (whatever class set they are in), including
+``sky``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+from autoseg.crf.dense import CRFParams, dense_crf, load_preset
+from autoseg.refine.registry import register
+
+UNKNOWN = 255
+
+
+def class_boundaries(labels: np.ndarray, unknown: int = UNKNOWN) -> np.ndarray:
+    """Pixels with a 4-neighbour of a different known class (unknown pixels make no boundary)."""
+    known = labels != unknown
+    edge = np.zeros(labels.shape, dtype=bool)
+    for axis in (0, 1):
+        a = np.swapaxes(labels, 0, axis)
+        k = np.swapaxes(known, 0, axis)
+        diff = (a[1:] != a[:-1]) & k[1:] & k[:-1]
+        e = np.swapaxes(edge, 0, axis)
+        e[1:] |= diff
+        e[:-1] |= diff
+    return edge
+
+
+def boundary_confidence(
+    labels: np.ndarray,
+    *,
+    min_confidence: float,
+    max_confidence: float,
+    width: float,
+    unknown: int = UNKNOWN,
+) -> np.ndarray:
+    """Per-pixel confidence of the projected label: ``c_min`` on a boundary, ``c_max`` far away."""
+    edges = class_boundaries(labels, unknown)
+    if not edges.any():
+        return np.full(labels.shape, max_confidence, dtype=np.float32)
+    d = distance_transform_edt(~edges).astype(np.float32)
+    return (min_confidence + (max_confidence - min_confidence) * (1.0 - np.exp(-d / width))
+            ).astype(np.float32)
+
+
+@dataclass
+class CRFRefiner:
+    """Dense CRF refinement of projected labels on the preprocessed thermal frame.
+
+    Attributes:
+        preset: preset name or path (used when ``params`` is None).
+        params: CRF parameters with exactly one ``theta_beta`` (the thermal band).
+        min_confidence: confidence of the projected class on a projected class boundary.
+        max_confidence: confidence far from boundaries.
+        boundary_width: e-folding distance (pixels) of the confidence's rise away from a boundary.
+    """
+
+    preset: str = "thermal-frame"
+    params: CRFParams | None = None
+    min_confidence: float = 0.4
+    max_confidence: float = 0.9
+    boundary_width: float = 8.0
+    name: str = field(default="crf", init=False)
+
+    def __post_init__(self) -> None:
+        if self.params is None:
+            self.params = load_preset(self.preset)
+        if isinstance(self.params, dict):
+            from autoseg.crf.dense import params_from_dict
+
+            self.params = params_from_dict(self.params, origin="refiner options")
+        if self.params.num_bands != 1:
+            raise ValueError(
+                f"the frame CRF conditions on one band (the thermal frame); preset "
+                f"{self.params.name!r} has {self.params.num_bands} theta_beta values"
+            )
+        if not 0.0 < self.min_confidence <= self.max_confidence < 1.0:
+            raise ValueError("need 0 < min_confidence <= max_confidence < 1; got "
+                             f"{self.min_confidence}, {self.max_confidence}")
+        if self.boundary_width <= 0:
+            raise ValueError(f"boundary_width must be > 0 pixels; got {self.boundary_width}")
+
+    def probabilities(self, projected: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The unary's probabilities ``(K, H, W)`` and the ``K`` class ids they stand for."""
+        known = projected != UNKNOWN
+        ids = np.unique(projected[known])
+        k = ids.size
+        conf = boundary_confidence(projected, min_confidence=self.min_confidence,
+                                   max_confidence=self.max_confidence, width=self.boundary_width)
+        conf = np.maximum(conf, np.float32(1.0 / k + 1e-3)) if k > 1 else conf
+        rest = (1.0 - conf) / max(k - 1, 1)
+        probs = np.broadcast_to(rest, (k, *projected.shape)).copy()
+        idx = np.searchsorted(ids, np.where(known, projected, ids[0] if k else 0))
+        np.put_along_axis(probs, idx[None].astype(np.intp), conf[None], axis=0)
+        probs[:, ~known] = np.float32(1.0 / max(k, 1))
+        return probs.astype(np.float32), ids
+
+    def refine(self, image: np.ndarray, projected: np.ndarray) -> np.ndarray:
+        """Refine ``projected`` (uint8 ``(H, W)``) on the preprocessed frame ``image``.
+
+        Args:
+            image: preprocessed uint8 ``(H, W)`` thermal frame (:func:`autoseg.thermal.preprocess`).
+            projected: uint8 ``(H, W)`` projected labels, 255 = unknown.
+
+        Returns:
+            uint8 ``(H, W)`` refined labels (same ids; 255 where ``projected`` is 255).
+        """
+        image = np.asarray(image)
+        projected = np.asarray(projected)
+        if image.ndim == 3 and image.shape[-1] in (3, 4):
+            image = image[..., 0]
+        if image.shape != projected.shape or projected.ndim != 2:
+            raise ValueError(f"thermal frame {image.shape} and projected labels "
+                             f"{projected.shape} must be the same (H, W)")
+        known = projected != UNKNOWN
+        if np.unique(projected[known]).size < 2:
+            return projected.astype(np.uint8, copy=True)
+        probs, ids = self.probabilities(projected)
+        assert self.params is not None
+        q = dense_crf(probs, image[None].astype(np.float32), self.params)
+        out = ids[np.argmax(q, axis=0)].astype(np.uint8)
+        out[~known] = UNKNOWN
+        return out
+
+
+register("crf", CRFRefiner)
