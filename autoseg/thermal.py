@@ -131,6 +131,11 @@ def _read_tiff(path: Path) -> np.ndarray:
             "not a TIFF: re-export it as a single-channel 8- or 16-bit TIFF"
         ) from exc
     arr = np.asarray(arr)
+    if arr.size == 0:
+        raise ValueError(
+            f"thermal frame {path} could not be decoded as a TIFF (no image data); the file is "
+            "damaged or not a TIFF: re-export it as a single-channel 8- or 16-bit TIFF"
+        )
     if arr.ndim == 3 and arr.shape[0] in (2, 3, 4) and arr.shape[-1] not in (2, 3, 4):
         arr = np.moveaxis(arr, 0, -1)  # planar configuration: report it as channels
     if arr.dtype.byteorder == ">":

@@ -1,0 +1,139 @@
+"""Refiners by name (autoseg/refine/registry.py)."""
+
+import sys
+
+import numpy as np
+import pytest
+
+from autoseg.refine import registry
+from autoseg.refine.base import NoRefinement, Segments
+from autoseg.refine.registry import (
+    LabelRefiner,
+    VoteRefiner,
+    known_refiners,
+    make_generator,
+    make_refiner,
+    register,
+)
+from autoseg.refine.superpixels import FelzenszwalbGenerator, SlicGenerator
+
+
+def test_builtin_generators_with_paper_defaults():
+    slic = make_generator("slic")
+    assert isinstance(slic, SlicGenerator)
+    assert (slic.n_segments, slic.compactness, slic.sigma) == (100, 10.0, 0.4)
+    fz = make_generator("felzenszwalb")
+    assert isinstance(fz, FelzenszwalbGenerator)
+    assert (fz.scale, fz.sigma, fz.min_size) == (1e4, 0.0, 50)
+    assert isinstance(make_generator("none"), NoRefinement)
+    assert make_generator("slic", n_segments=50).n_segments == 50
+
+
+def test_make_refiner_wraps_generators_and_runs_the_vote():
+    refiner = make_refiner("slic", n_segments=16)
+    assert isinstance(refiner, VoteRefiner) and refiner.name == "slic"
+    image = np.zeros((80, 80), np.uint8)
+    image[:, 37:] = 200
+    truth = (image > 0).astype(np.uint8)
+    projected = np.zeros((80, 80), np.uint8)
+    projected[:, 42:] = 1  # 5 px off
+    out = refiner.refine(image, projected)
+    assert out.dtype == np.uint8
+    assert (projected == truth).mean() < 0.94
+    assert (out == truth).mean() > 0.99
+    none = make_refiner("none")
+    np.testing.assert_array_equal(none.refine(image, projected), projected)
+
+
+def test_unknown_name_lists_known_refiners():
+    with pytest.raises(ValueError, match=r"unknown refiner 'slick'.*'felzenszwalb'.*'slic'"):
+        make_generator("slick")
+    assert {"none", "slic", "felzenszwalb", "sam", "crf"} <= set(known_refiners())
+
+
+def test_bad_options_are_named():
+    with pytest.raises(TypeError, match="bad options.*'slic'"):
+        make_generator("slic", segments=3)
+
+
+class _Threshold:
+    """A real (if simple) mask generator: bright and dark pixels."""
+
+    name = "threshold"
+
+    def __init__(self, level=128):
+        self.level = level
+
+    def generate(self, image):
+        return Segments(label_map=(image >= self.level).astype(np.int32))
+
+
+class _Majority:
+    """A label refiner: every pixel takes the frame's most frequent known class."""
+
+    name = "majority"
+
+    def refine(self, image, projected):
+        known = projected[projected != 255]
+        return np.full_like(projected, np.bincount(known).argmax())
+
+
+@pytest.fixture
+def scratch_registry(monkeypatch):
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "LAZY_MODULES", dict(registry.LAZY_MODULES))
+
+
+def test_lazy_module_registers_itself_on_demand(scratch_registry, monkeypatch, tmp_path):
+    name = "autoseg_test_lazy_refiner"
+    (tmp_path / f"{name}.py").write_text(
+        "import numpy as np\n"
+        "from autoseg.refine.base import Segments\n"
+        "from autoseg.refine.registry import register\n"
+        "class Threshold:\n"
+        "    name = 'thresh'\n"
+        "    def __init__(self, level=128):\n"
+        "        self.level = level\n"
+        "    def generate(self, image):\n"
+        "        return Segments(label_map=(image >= self.level).astype(np.int32))\n"
+        "register('thresh', Threshold)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    registry.LAZY_MODULES["thresh"] = name
+    assert name not in sys.modules
+    assert "thresh" in known_refiners()
+    gen = make_generator("thresh", level=100)
+    assert name in sys.modules and gen.level == 100
+    image = np.array([[0, 120], [99, 255]], np.uint8)
+    np.testing.assert_array_equal(gen.generate(image).label_map, [[0, 1], [0, 1]])
+    monkeypatch.delitem(sys.modules, name)
+
+
+def test_lazy_module_missing_dependency_is_a_clear_error(scratch_registry):
+    registry.LAZY_MODULES["ghost"] = "autoseg_no_such_module_for_tests"
+    with pytest.raises(RuntimeError, match="refiner 'ghost' is provided by autoseg_no_such_mod"):
+        make_generator("ghost")
+
+
+def test_lazy_module_that_does_not_register(scratch_registry):
+    registry.LAZY_MODULES["quiet"] = "json"  # imports fine, registers nothing
+    with pytest.raises(RuntimeError, match="did not register refiner 'quiet'"):
+        make_generator("quiet")
+
+
+def test_label_refiners(scratch_registry):
+    register("majority", _Majority)
+    refiner = make_refiner("majority")
+    assert isinstance(refiner, LabelRefiner)
+    projected = np.array([[1, 2, 2], [255, 2, 0]], np.uint8)
+    np.testing.assert_array_equal(refiner.refine(None, projected), np.full((2, 3), 2))
+    with pytest.raises(TypeError, match="label refiner, not a mask generator"):
+        make_generator("majority")
+
+
+def test_register_refuses_silent_replacement(scratch_registry):
+    with pytest.raises(ValueError, match="already registered"):
+        register("slic", _Threshold)
+    register("slic", SlicGenerator)  # the same factory again is fine
+    register("slic", _Threshold, replace=True)
+    assert isinstance(make_generator("slic"), _Threshold)
