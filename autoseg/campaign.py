@@ -86,10 +86,11 @@ def read_pose_log(path: Path) -> PoseLog:
     bad = ~np.isfinite(values)
     if bad.any():
         row, col = np.argwhere(bad)[0]
+        raw = path.read_text().splitlines()[row + 1].strip()
         raise CampaignError(
-            f"{path}:{row + 2}: column `{POSE_COLUMNS[col]}` is {df.iloc[row, df.columns.get_loc(POSE_COLUMNS[col])]!r}"
-            f" (not a finite number; {int(bad.any(axis=1).sum())} row(s) affected); remove or "
-            "repair the row(s) (the EKF had no solution there)"
+            f"{path}:{row + 2}: column `{POSE_COLUMNS[col]}` is not a finite number in "
+            f"{raw!r} ({int(bad.any(axis=1).sum())} row(s) affected); remove or repair the "
+            "row(s) (the EKF had no solution there)"
         )
     t, lat, lon, alt = values[:, 0], values[:, 1], values[:, 2], values[:, 3]
     q = values[:, 4:8]

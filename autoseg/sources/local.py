@@ -15,7 +15,6 @@ import rasterio
 from rasterio.enums import Resampling
 from rasterio.errors import RasterioIOError
 from rasterio.vrt import WarpedVRT
-from rasterio.windows import from_bounds
 
 from autoseg.sources.base import GeoRaster, GridSpec, LayerKind, LayerRequest
 
@@ -44,7 +43,7 @@ def reproject_to_grid(
 
     ``data`` is ``(bands, rows, cols)``: uint8 for land cover (nodata 255), float32 otherwise
     (NaN where there is no data). ``valid`` is a boolean ``(rows, cols)`` coverage mask. Only the
-    window of the source that the grid needs is read (a :class:`~rasterio.vrt.WarpedVRT`).
+    the source pixels the grid needs are read (a :class:`~rasterio.vrt.WarpedVRT`).
     """
     rows, cols = grid.shape
     bands = bands or list(range(1, dataset.count + 1))
@@ -61,12 +60,11 @@ def reproject_to_grid(
         nodata=src_nodata,
         add_alpha=src_nodata is None,
     ) as vrt:
-        window = from_bounds(*grid.bounds, transform=vrt.transform)
-        data = vrt.read(bands, window=window, out_shape=(len(bands), rows, cols), boundless=True)
+        data = vrt.read(bands)
         if src_nodata is None:
-            valid = vrt.read(vrt.count, window=window, out_shape=(rows, cols), boundless=True) > 0
+            valid = vrt.read(vrt.count) > 0  # the alpha band
         else:
-            valid = vrt.read_masks(1, window=window, out_shape=(rows, cols), boundless=True) > 0
+            valid = vrt.read_masks(1) > 0
     if kind == "landcover":
         out = data.astype(np.uint8)
         out[:, ~valid] = LANDCOVER_NODATA

@@ -1,0 +1,129 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+
+from autoseg.campaign import load_campaign, manifest_hash, read_pose_log, read_trajectory
+from autoseg.config import CampaignError
+from tests.test_config import GOOD
+
+
+def _write_poses(path: Path, rows: list[list[float]]) -> None:
+    lines = ["timestamp,lat,lon,alt,qw,qx,qy,qz"] + [",".join(str(v) for v in r) for r in rows]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _quat(yaw_deg: float) -> list[float]:
+    x, y, z, w = Rotation.from_euler("z", yaw_deg, degrees=True).as_quat()
+    return [w, x, y, z]
+
+
+def _trajectory(root: Path, frame_times=(0.5, 1.0, 1.5, 2.5)) -> Path:
+    traj = root / "trajectories" / "t1"
+    (traj / "frames").mkdir(parents=True)
+    _write_poses(
+        traj / "poses.csv",
+        [[0.0, 37.0, -84.0, 100.0, *_quat(0)], [1.0, 37.001, -84.0, 110.0, *_quat(90)],
+         [2.0, 37.002, -84.001, 120.0, *_quat(180)]],
+    )
+    lines = ["frame,timestamp"]
+    for i, t in enumerate(frame_times):
+        name = f"frames/f{i:03d}.png"
+        (traj / name).write_bytes(b"")
+        lines.append(f"{name},{t}")
+    (traj / "frames.csv").write_text("\n".join(lines) + "\n")
+    return traj
+
+
+def test_interpolation_linear_position_and_slerp_attitude(tmp_path):
+    traj = read_trajectory(_trajectory(tmp_path))
+    assert [f.stem for f in traj.frames] == ["f000", "f001", "f002"]
+    assert len(traj.skipped) == 1 and "outside the pose log" in traj.skipped[0].reason
+    assert "frames.csv:5" in traj.skipped[0].reason
+    poses = traj.frame_poses(traj.frames, "orthometric")
+    assert poses[0].lat == pytest.approx(37.0005) and poses[0].height == pytest.approx(105.0)
+    assert poses[2].lon == pytest.approx(-84.0005)
+    ref = Slerp([0, 1, 2], Rotation.from_euler("z", [[0], [90], [180]], degrees=True))([0.5, 1.0, 1.5])
+    for p, r in zip(poses, ref, strict=True):
+        w, x, y, z = p.q_ned_body
+        got = Rotation.from_quat([x, y, z, w])
+        assert (got.inv() * r).magnitude() < 1e-9
+
+
+def test_time_offset_shifts_frames(tmp_path):
+    traj = read_trajectory(_trajectory(tmp_path, frame_times=(-0.5, 0.0)), time_offset_s=0.5)
+    poses = traj.frame_poses(traj.frames, "orthometric")
+    assert [p.height for p in poses] == pytest.approx([100.0, 105.0])
+
+
+def test_altitude_modes(tmp_path):
+    traj = read_trajectory(_trajectory(tmp_path))
+    ell = traj.frame_poses(traj.frames[:1], "ellipsoid", geoid_height_m=-30.0)
+    assert ell[0].height == pytest.approx(135.0)
+    seen = []
+
+    def dem(lat, lon):
+        seen.append((lat, lon))
+        return 250.0
+
+    above = traj.frame_poses(traj.frames[:1], "above_takeoff", dem_height=dem)
+    assert above[0].height == pytest.approx(355.0) and seen == [(37.0, -84.0)]
+    with pytest.raises(CampaignError, match="no elevation under the first pose"):
+        traj.frame_poses(traj.frames[:1], "above_takeoff", dem_height=lambda a, b: float("nan"))
+
+
+@pytest.mark.parametrize(
+    ("row", "message"),
+    [
+        ([1.0, 37.0, -84.0, "nan", 1, 0, 0, 0], "poses.csv:3: column `alt` is not a finite number in '1.0,37.0,-84.0,nan"),
+        ([1.0, 37.0, -84.0, 100.0, 0.9, 0.1, 0, 0], "poses.csv:3: quaternion"),
+        ([0.0, 37.0, -84.0, 100.0, 1, 0, 0, 0], "poses.csv:3: timestamp 0.0 does not increase"),
+        ([1.0, -84.0, 37.0, 100.0, 1, 0, 0, 0], None),
+        ([1.0, 137.0, -84.0, 100.0, 1, 0, 0, 0], "poses.csv:3: lat/lon"),
+    ],
+)
+def test_bad_pose_rows(tmp_path, row, message):
+    path = tmp_path / "poses.csv"
+    _write_poses(path, [[0.0, 37.0, -84.0, 100.0, 1, 0, 0, 0], row])
+    if message is None:
+        assert read_pose_log(path).lat[1] == -84.0
+        return
+    with pytest.raises(CampaignError) as info:
+        read_pose_log(path)
+    assert message in str(info.value)
+
+
+def test_missing_columns_and_files(tmp_path):
+    path = tmp_path / "poses.csv"
+    path.write_text("timestamp,lat,lon,alt,qx,qy,qz,qw\n0,1,2,3,0,0,0,1\n".replace(",qw", ""))
+    with pytest.raises(CampaignError, match=r"poses.csv:1: missing column\(s\) \['qw'\]"):
+        read_pose_log(path)
+    with pytest.raises(CampaignError, match="is missing"):
+        read_pose_log(tmp_path / "nope.csv")
+
+
+def test_frames_csv_errors(tmp_path):
+    traj = _trajectory(tmp_path)
+    (traj / "frames.csv").write_text("frame,timestamp\nframes/f000.png,0.5\nframes/f000.png,0.6\n")
+    with pytest.raises(CampaignError, match="frames.csv:3: frame stem 'f000' repeats line 2"):
+        read_trajectory(traj)
+    (traj / "frames.csv").write_text("frame,timestamp\nframes/f000.jpg,0.5\n")
+    with pytest.raises(CampaignError, match="frames.csv:2: frame 'frames/f000.jpg' is not a PNG or TIFF"):
+        read_trajectory(traj)
+    (traj / "frames.csv").write_text("frame,timestamp\nframes/gone.png,0.5\n")
+    t = read_trajectory(traj)
+    assert not t.frames and "is missing" in t.skipped[0].reason
+
+
+def test_load_campaign_and_manifest_hash(tmp_path):
+    (tmp_path / "campaign.yaml").write_text(GOOD)
+    _trajectory(tmp_path)
+    camp = load_campaign(tmp_path)
+    assert camp.frame_count == 3 and camp.trajectories[0].id == "t1"
+    assert camp.resolve("rasters/lc.tif") == str(tmp_path.resolve() / "rasters/lc.tif")
+    h = manifest_hash(tmp_path)
+    (tmp_path / "trajectories/t1/frames.csv").write_text("frame,timestamp\nframes/f000.png,0.5\n")
+    assert manifest_hash(tmp_path) != h
+    with pytest.raises(CampaignError, match="unknown trajectories"):
+        load_campaign(tmp_path, ["t9"])
