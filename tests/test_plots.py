@@ -1,0 +1,56 @@
+"""Confusion-matrix and per-frame mIoU figures (autoseg/plots.py)."""
+
+import io
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from autoseg.plots import confusion_matrix_figure, per_frame_miou_plot
+
+CM = np.array([[50, 10, 0, 5], [5, 80, 15, 0], [0, 0, 0, 0]])
+NAMES = ["water", "land", "sky"]
+
+
+def _image(data: bytes) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+
+def test_confusion_matrix_figure_is_a_deterministic_png(tmp_path):
+    a = confusion_matrix_figure(CM, NAMES)
+    b = confusion_matrix_figure(CM, NAMES)
+    assert a[:8] == b"\x89PNG\r\n\x1a\n"
+    assert a == b
+    img = _image(a)
+    assert img.shape[0] > 200 and img.shape[1] > 200
+    assert (img.reshape(-1, 3) < 100).all(axis=1).any()  # dark cells / text drawn
+    assert confusion_matrix_figure(CM, NAMES, path=tmp_path / "cm.png") is None
+    assert (tmp_path / "cm.png").read_bytes() == a
+
+
+@pytest.mark.parametrize("normalize", ["true", "pred", "all", None])
+def test_confusion_matrix_normalisations_draw_differently(normalize):
+    data = confusion_matrix_figure(CM, NAMES, normalize=normalize)
+    if normalize != "true":
+        assert data != confusion_matrix_figure(CM, NAMES, normalize="true")
+
+
+def test_confusion_matrix_figure_errors():
+    with pytest.raises(ValueError, match="does not fit 2 class names"):
+        confusion_matrix_figure(CM, ["a", "b"])
+    with pytest.raises(ValueError, match="normalize"):
+        confusion_matrix_figure(CM, NAMES, normalize="rows")
+
+
+def test_per_frame_miou_plot(tmp_path):
+    ids = [f"f{i:04d}" for i in range(25)]
+    proj = np.linspace(0.4, 0.6, 25)
+    ref = proj + 0.05
+    ref[3] = np.nan  # a frame without ground truth
+    a = per_frame_miou_plot(ids, proj, ref)
+    assert a == per_frame_miou_plot(ids, proj, ref)
+    assert _image(a).shape[1] == 800  # 8 in at 100 dpi
+    assert per_frame_miou_plot(ids, proj, ref, path=tmp_path / "m.png") is None
+    assert (tmp_path / "m.png").read_bytes() == a
+    with pytest.raises(ValueError, match="one mIoU per frame"):
+        per_frame_miou_plot(ids, proj[:3], ref)
