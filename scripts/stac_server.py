@@ -334,7 +334,12 @@ class _Handler(BaseHTTPRequestHandler):
 
     # -- files with ranges
     def _files(self) -> None:
-        rel = unquote(urlparse(self.path).path).lstrip("/")
+        u = urlparse(self.path)
+        rel = unquote(u.path).lstrip("/")
+        prefix = self.server.require_sig
+        if prefix and rel.startswith(prefix) and "sig=" not in u.query:
+            self._plain(403, b"AuthenticationFailed: this container needs a SAS token")
+            return
         path = (self.server.root / rel).resolve()
         if self.server.root not in path.parents and path != self.server.root or not path.is_file():
             self._plain(404, b"not found")
@@ -430,6 +435,8 @@ class LocalHTTPServer(ThreadingHTTPServer):
         self.mode = mode
         self.root = Path(root).resolve() if root else Path("/nonexistent")
         self.upstream = upstream or ""
+        #: paths under this prefix need a ``sig=`` query (a SAS-signed URL), else 403
+        self.require_sig: str | None = None
         self.faults = _Faults()
         self.bytes_sent = 0
         self.tokens_issued = 0

@@ -70,6 +70,10 @@ class GeoRaster:
     scheme: str | None = None
     band_names: tuple[str, ...] = ()
     probabilities: np.ndarray | None = None
+    #: fraction of the grid's pixels with data (``None``: not measured); set by remote providers
+    coverage: float | None = None
+    #: where the pixels came from (provider, collection, item ids, dates...), JSON-serialisable
+    provenance: dict = field(default_factory=dict)
 
     @property
     def shape(self) -> tuple[int, int]:

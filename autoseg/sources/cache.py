@@ -1,0 +1,243 @@
+"""On-disk cache of acquired layers, as Cloud-Optimized GeoTIFFs you can open with any GIS.
+
+Layout (one folder per provider, collection and asset, so it reads like a catalogue)::
+
+    <root>/<provider>/<collection>/<asset>/<digest>.tif    the layer on the requested grid (COG)
+    <root>/<provider>/<collection>/<asset>/<digest>.probs.tif   class probabilities, if any (COG)
+    <root>/<provider>/<collection>/<asset>/<digest>.json   its key and provenance
+
+The digest is the SHA-256 of the canonical JSON of :class:`CacheKey` (provider, collection,
+asset, bbox, CRS, resolution, date window, and the options that change pixels). A layer is
+written window by window into a temporary tiled GeoTIFF, converted to a COG, then renamed into
+place, so a crash never leaves a half-written entry that looks valid.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+import rasterio
+import rasterio.shutil
+from rasterio.windows import Window
+
+from autoseg.sources.base import GeoRaster, GridSpec, LayerRequest
+
+CACHE_ENV = "AUTOSEG_CACHE_DIR"
+
+
+def default_cache_dir() -> Path:
+    """``$AUTOSEG_CACHE_DIR``, else ``$XDG_CACHE_HOME/autoseg/layers`` (``~/.cache/autoseg/layers``)."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return base / "autoseg" / "layers"
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name) or "_"
+
+
+@dataclass(frozen=True)
+class CacheKey:
+    """Everything that determines an acquired layer's pixels."""
+
+    provider: str
+    collection: str
+    asset: str
+    bbox: tuple[float, float, float, float]
+    crs: str
+    resolution: float
+    date_window: tuple[str, str] | None
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def for_request(cls, provider: str, collection: str, asset: str, request: LayerRequest,
+                    dates: tuple[date, date] | None, **extra) -> CacheKey:
+        """The key of ``request`` for a provider (``extra``: endpoint, gsd, bands...)."""
+        g = request.grid
+        return cls(
+            provider=provider, collection=collection, asset=asset,
+            bbox=tuple(round(float(v), 6) for v in g.bounds),  # type: ignore[arg-type]
+            crs=str(g.crs), resolution=round(float(g.resolution), 9),
+            date_window=(dates[0].isoformat(), dates[1].isoformat()) if dates else None,
+            extra={k: v for k, v in sorted(extra.items()) if v is not None},
+        )
+
+    def as_dict(self) -> dict:
+        """A JSON-ready dict."""
+        d = asdict(self)
+        d["bbox"] = list(self.bbox)
+        d["date_window"] = list(self.date_window) if self.date_window else None
+        return d
+
+    @property
+    def digest(self) -> str:
+        """A stable 24-hex-digit id of the key."""
+        text = json.dumps(self.as_dict(), sort_keys=True, separators=(",", ":"), default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+    def __str__(self) -> str:
+        return f"{self.provider}/{self.collection}/{self.asset}/{self.digest}"
+
+
+def probs_path(path: Path | str) -> Path:
+    """Where the probabilities of the layer at ``path`` live."""
+    p = Path(path)
+    return p.with_name(p.stem + ".probs.tif")
+
+
+def write_cog(path: Path, raster: GeoRaster, tags: dict | None = None) -> None:
+    """Write ``raster`` as a COG at ``path`` (atomic: temporary file, then rename).
+
+    Probabilities, if any, go to :func:`probs_path` (band descriptions = ``band_names``), written
+    first so that the main file's presence means the entry is whole.
+    """
+    if raster.probabilities is not None:
+        probs = np.asarray(raster.probabilities, dtype=np.float32)
+        with _tiled_writer(probs_path(path), probs.shape[0], np.float32, float("nan"), raster.crs,
+                           raster.transform, raster.shape, raster.band_names, None) as ds:
+            ds.write(probs)
+    names = () if raster.probabilities is not None else raster.band_names
+    with _tiled_writer(path, raster.data.shape[0], raster.data.dtype, raster.nodata, raster.crs,
+                       raster.transform, raster.shape, names, tags) as ds:
+        ds.write(raster.data)
+
+
+@contextlib.contextmanager
+def _tiled_writer(path: Path, count: int, dtype, nodata, crs, transform, shape, band_names=(),
+                  tags: dict | None = None) -> Iterator[rasterio.io.DatasetWriter]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".tif", dir=path.parent, prefix=".tmp-")
+    os.close(fd)
+    cog_tmp = tmp[:-4] + ".cog.tif"
+    rows, cols = shape
+    nd = None if nodata is None or (isinstance(nodata, float) and np.isnan(nodata)) else nodata
+    if np.dtype(dtype).kind == "f":
+        nd = float("nan")
+    try:
+        with rasterio.open(
+            tmp, "w", driver="GTiff", width=cols, height=rows, count=count, dtype=np.dtype(dtype).name,
+            crs=crs, transform=transform, nodata=nd, tiled=True, blockxsize=512, blockysize=512,
+            compress="deflate", BIGTIFF="IF_SAFER",
+        ) as ds:
+            yield ds
+            for i, name in enumerate(band_names, start=1):
+                ds.set_band_description(i, name)
+            if tags:
+                ds.update_tags(**{k: json.dumps(v) for k, v in tags.items()})
+        rasterio.shutil.copy(tmp, cog_tmp, driver="COG", COMPRESS="DEFLATE", BLOCKSIZE=512,
+                             OVERVIEWS="NONE", BIGTIFF="IF_SAFER")
+        os.replace(cog_tmp, path)
+    finally:
+        for p in (tmp, cog_tmp):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(p)
+
+
+def read_cog(path: Path | str) -> GeoRaster:
+    """Read a layer written by this module back into a :class:`GeoRaster`."""
+    with rasterio.open(path) as ds:
+        data = ds.read()
+        tags = {k: json.loads(v) for k, v in ds.tags().items() if k.startswith("autoseg_")}
+        names = tuple(d or f"band{i + 1}" for i, d in enumerate(ds.descriptions))
+        names = names if any(ds.descriptions) else ()
+        nodata = ds.nodata
+        if data.dtype.kind == "f":
+            nodata = float("nan")
+        elif nodata is not None:
+            nodata = int(nodata)
+        transform, crs = ds.transform, ds.crs.to_string()
+    probabilities = None
+    pp = probs_path(path)
+    if pp.exists():
+        with rasterio.open(pp) as ps:
+            probabilities = ps.read()
+            names = tuple(d or f"p{i}" for i, d in enumerate(ps.descriptions))
+    return GeoRaster(
+        data=data, transform=transform, crs=crs, nodata=nodata,
+        scheme=tags.get("autoseg_scheme"), band_names=names, probabilities=probabilities,
+        coverage=tags.get("autoseg_coverage"), provenance=tags.get("autoseg_provenance") or {},
+    )
+
+
+class RasterCache:
+    """The on-disk cache: :meth:`get` a layer by key, or :meth:`writer` / :meth:`put` one."""
+
+    def __init__(self, root: Path | str | None = None):
+        self.root = Path(root) if root is not None else default_cache_dir()
+
+    def path(self, key: CacheKey) -> Path:
+        """Where the COG of ``key`` lives (whether or not it exists yet)."""
+        return (self.root / _safe(key.provider) / _safe(key.collection) / _safe(key.asset)
+                / f"{key.digest}.tif")
+
+    def get(self, key: CacheKey) -> GeoRaster | None:
+        """The cached layer of ``key``, or ``None``."""
+        p = self.path(key)
+        if not p.exists():
+            return None
+        return read_cog(p)
+
+    def _sidecar(self, key: CacheKey, raster_meta: dict) -> None:
+        side = self.path(key).with_suffix(".json")
+        tmp = side.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps({"key": key.as_dict(), **raster_meta}, indent=2, default=str))
+        os.replace(tmp, side)
+
+    def put(self, key: CacheKey, raster: GeoRaster) -> Path:
+        """Store a layer held in memory; return its path."""
+        p = self.path(key)
+        write_cog(p, raster, _tags(raster.scheme, raster.coverage, raster.provenance))
+        self._sidecar(key, {"scheme": raster.scheme, "coverage": raster.coverage,
+                            "band_names": list(raster.band_names), "provenance": raster.provenance})
+        return p
+
+    @contextlib.contextmanager
+    def writer(self, key: CacheKey, grid: GridSpec, count: int, dtype, nodata,
+               band_names: tuple[str, ...] = (), scheme: str | None = None) -> Iterator[WindowWriter]:
+        """Write a layer window by window; the entry appears only when the block exits cleanly.
+
+        Yields a :class:`WindowWriter`; set its ``coverage`` / ``provenance`` before leaving.
+        """
+        p = self.path(key)
+        ww = WindowWriter(grid=grid)
+        with _tiled_writer(p, count, dtype, nodata, grid.crs, grid.transform, grid.shape,
+                           band_names, None) as ds:
+            ww._ds = ds
+            yield ww
+            ds.update_tags(**{k: json.dumps(v) for k, v in
+                              _tags(scheme, ww.coverage, ww.provenance).items()})
+        self._sidecar(key, {"scheme": scheme, "coverage": ww.coverage, "band_names": list(band_names),
+                            "provenance": ww.provenance})
+
+    def entries(self) -> list[dict]:
+        """The sidecars of every cached layer (for inspection)."""
+        return [json.loads(p.read_text()) for p in sorted(self.root.rglob("*.json"))]
+
+
+@dataclass
+class WindowWriter:
+    """Writes windows of one layer into its cache entry (see :meth:`RasterCache.writer`)."""
+
+    grid: GridSpec
+    coverage: float | None = None
+    provenance: dict = field(default_factory=dict)
+    _ds: rasterio.io.DatasetWriter | None = None
+
+    def write(self, data: np.ndarray, row_off: int, col_off: int) -> None:
+        """Write ``data`` ``(bands, rows, cols)`` at ``(row_off, col_off)`` of the grid."""
+        assert self._ds is not None
+        self._ds.write(data, window=Window(col_off, row_off, data.shape[-1], data.shape[-2]))
+
+
+def _tags(scheme: str | None, coverage: float | None, provenance: dict) -> dict:
+    return {"autoseg_scheme": scheme, "autoseg_coverage": coverage, "autoseg_provenance": provenance}
