@@ -1,0 +1,309 @@
+"""Label projection: render a :class:`~autoseg.terrain.TerrainMesh` into a camera's raw image.
+
+One :class:`LabelRenderer` per camera, reused for every frame. Per frame it
+
+1. renders the mesh's depth with pyrender's OffscreenRenderer (EGL by default, OSMesa if
+   ``PYOPENGL_PLATFORM=osmesa`` is set; depth cleared, multisampling off) into a **pinhole**
+   image large enough to hold the undistorted ray of every raw pixel;
+2. maps it to the raw (distorted) geometry with a precomputed nearest-neighbour gather;
+3. for every raw pixel, intersects the pixel's own ray (OpenCV's iterative undistortion of its
+   centre) at the rendered depth and looks the land cover up there (nearest pixel, the raster's full
+   resolution, ids exactly as they are; 255 where the land cover or the elevation is unknown);
+4. pixels that meet no terrain are sky (254) if their ray points above the geometric horizon of a
+   sphere of radius :data:`~autoseg.geo.pose.EARTH_RADIUS_M` at the lowest terrain height in the
+   mesh seen from the camera height, else unknown (255).
+
+Looking classes up per pixel (a deferred lookup) keeps class boundaries where the raster puts them
+whatever the mesh spacing: the exponential mesh carries geometry (heights and occlusion), the
+raster carries semantics. OpenGL's pixel centres are at ``i + 0.5``; the OpenCV principal point is
+shifted by half a pixel when the pinhole camera is handed to pyrender (verified by the tests).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")  # must precede any OpenGL import
+
+from dataclasses import dataclass  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from autoseg.geo.camera import CameraModel  # noqa: E402
+from autoseg.geo.pose import EARTH_RADIUS_M, CameraPose  # noqa: E402
+from autoseg.terrain import NODATA_CLASS, TerrainMesh  # noqa: E402
+
+SKY = 254
+UNKNOWN = 255
+
+# OpenCV camera (x right, y down, z forward) -> OpenGL camera (x right, y up, z backward)
+_CV_TO_GL = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass
+class RenderResult:
+    """One rendered frame, in the raw (distorted) image geometry.
+
+    Attributes:
+        labels: uint8 ``(H, W)`` land cover ids, 254 = sky, 255 = unknown.
+        depth: float32 ``(H, W)`` metres along the optical axis, 0 where no terrain was met.
+    """
+
+    labels: np.ndarray
+    depth: np.ndarray
+
+
+def _egl_destroy_context(platform) -> None:
+    """Destroy a pyrender EGL platform's context but keep the (shared) display initialised."""
+    from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglDestroyContext, eglMakeCurrent
+
+    if platform._egl_display is not None and platform._egl_context is not None:
+        eglMakeCurrent(platform._egl_display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+        eglDestroyContext(platform._egl_display, platform._egl_context)
+    platform._egl_context = None
+    platform._egl_display = None
+
+
+class LabelRenderer:
+    """Renders terrain meshes into one camera's raw image geometry (reused across frames).
+
+    Args:
+        camera: the camera model (with distortion).
+        znear: nearest depth rendered, metres (raised per frame towards the nearest mesh vertex
+            to keep depth precision at long range).
+        zfar: farthest depth rendered, metres.
+    """
+
+    def __init__(self, camera: CameraModel, *, znear: float = 0.5, zfar: float = 20_000.0) -> None:
+        if not (0 < znear < zfar):
+            raise ValueError(f"need 0 < znear < zfar, got znear={znear}, zfar={zfar}")
+        import pyrender  # imported here so that the platform variable above is in force
+
+        self._pyrender = pyrender
+        self.camera = camera
+        self.znear = float(znear)
+        self.zfar = float(zfar)
+        xy = camera.normalized_pixel_grid()  # (H, W, 2) undistorted x/z, y/z of raw pixels
+        self._xy = np.ascontiguousarray(xy.reshape(-1, 2), dtype=np.float64)
+        if camera.has_distortion:
+            u = camera.fx * xy[..., 0]
+            v = camera.fy * xy[..., 1]
+            umin, umax = np.floor(u.min()) - 1, np.ceil(u.max()) + 1
+            vmin, vmax = np.floor(v.min()) - 1, np.ceil(v.max()) + 1
+            self.pinhole_size = (int(umax - umin) + 1, int(vmax - vmin) + 1)  # (W, H)
+            self.pinhole_cxcy = (-umin, -vmin)
+            col = np.rint(u - umin).astype(np.intp)
+            row = np.rint(v - vmin).astype(np.intp)
+            self._remap = (row * self.pinhole_size[0] + col).ravel()
+        else:
+            self.pinhole_size = (camera.width, camera.height)
+            self.pinhole_cxcy = (camera.cx, camera.cy)
+            col = np.rint(xy[..., 0] * camera.fx + camera.cx).astype(np.intp)
+            row = np.rint(xy[..., 1] * camera.fy + camera.cy).astype(np.intp)
+            self._remap = None
+        w, h = self.pinhole_size
+        if self._remap is None:
+            self._remap = (row * w + col).ravel()
+        # the depth buffer is read bottom row first: fold the flip into the gather
+        r_idx, c_idx = np.divmod(self._remap, w)
+        self._remap = ((h - 1 - r_idx) * w + c_idx).astype(np.intp)
+        self._zbuf = np.zeros((h, w), dtype=np.uint32)
+        rays_h = np.concatenate([self._xy, np.ones((self._xy.shape[0], 1))], axis=1)
+        self._rays_h = rays_h.astype(np.float32)
+        self._inv_norm = (1.0 / np.linalg.norm(rays_h, axis=1)).astype(np.float32)
+        cx, cy = self.pinhole_cxcy
+        self._gl_camera = pyrender.IntrinsicsCamera(
+            fx=camera.fx, fy=camera.fy, cx=cx + 0.5, cy=cy + 0.5, znear=self.znear, zfar=self.zfar
+        )
+        self._scene = pyrender.Scene(bg_color=(0, 0, 0, 0), ambient_light=(1.0, 1.0, 1.0))
+        self._cam_node = self._scene.add(self._gl_camera)
+        self._mesh_node = None
+        self._renderer = pyrender.OffscreenRenderer(w, h)
+        self._flags = (
+            pyrender.RenderFlags.DEPTH_ONLY
+            | pyrender.RenderFlags.SEG  # SEG: pyrender then disables GL_MULTISAMPLE
+            | pyrender.RenderFlags.SKIP_CULL_FACES
+        )
+
+    # -- context manager -------------------------------------------------------------------
+    def __enter__(self) -> LabelRenderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release the OpenGL context (idempotent)."""
+        if self._renderer is not None:
+            platform = self._renderer._platform
+            if hasattr(platform, "_egl_display"):
+                # pyrender's EGL platform calls eglTerminate on close; Mesa hands every context of
+                # a process the same display, so that would break every other live renderer.
+                platform.delete_context = lambda p=platform: _egl_destroy_context(p)
+            self._renderer.delete()
+            self._renderer = None
+
+    def __del__(self) -> None:  # best effort; close() is the documented way
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # -- rendering -------------------------------------------------------------------------
+    def _read_depth_raw(self, scene, flags):
+        """Replacement for pyrender's framebuffer readback: raw 24-bit depth, no linearisation.
+
+        pyrender linearises and flips the whole pinhole image in float32 with boolean masks
+        (about 25 ms per 700x570 frame here); we read the integers once and linearise only the
+        gathered raw pixels, in float64.
+        """
+        from OpenGL import GL
+
+        inner = self._renderer._renderer
+        width, height = inner._main_fb_dims
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb)
+        GL.glReadPixels(
+            0, 0, width, height, GL.GL_DEPTH_COMPONENT, GL.GL_UNSIGNED_INT, self._zbuf
+        )
+        return self._zbuf
+
+    def _configure_framebuffer(self) -> None:
+        """Replacement for pyrender's main framebuffer: one single-sample depth + colour target.
+
+        pyrender draws into a 4x multisampled buffer and resolves it with a blit; class ids need
+        no anti-aliasing, and the 4x clears and the resolve cost more than the drawing on a
+        software rasteriser.
+        """
+        from OpenGL import GL
+
+        inner = self._renderer._renderer
+        w, h = inner.viewport_width, inner.viewport_height
+        if inner._main_fb is not None and inner._main_fb_dims == (w, h):
+            return
+        inner._delete_main_framebuffer()
+        cb, db = GL.glGenRenderbuffers(2)
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, cb)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_RGBA, w, h)
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, db)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)
+        fb = GL.glGenFramebuffers(1)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, fb)
+        GL.glFramebufferRenderbuffer(
+            GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, cb
+        )
+        GL.glFramebufferRenderbuffer(
+            GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, db
+        )
+        status = GL.glCheckFramebufferStatus(GL.GL_DRAW_FRAMEBUFFER)
+        if status != GL.GL_FRAMEBUFFER_COMPLETE:
+            raise RuntimeError(f"OpenGL framebuffer incomplete (status {status})")
+        inner._main_fb = inner._main_fb_ms = fb
+        inner._main_cb = inner._main_cb_ms = cb
+        inner._main_db = inner._main_db_ms = db
+        inner._main_fb_dims = (w, h)
+
+    def _draw(self, mesh: TerrainMesh, pose: CameraPose) -> tuple[float, float]:
+        """Draw the mesh into the depth buffer (``self._zbuf``, bottom row first); returns the
+        ``(znear, zfar)`` used."""
+        if self._renderer is None:
+            raise RuntimeError("this LabelRenderer is closed")
+        pyrender = self._pyrender
+        prim = pyrender.Primitive(
+            positions=mesh.vertices, indices=mesh.faces, mode=pyrender.constants.GLTF.TRIANGLES
+        )
+        node = pyrender.Node(mesh=pyrender.Mesh([prim]))
+        if self._mesh_node is not None:
+            self._scene.remove_node(self._mesh_node)
+        self._scene.add_node(node)
+        self._mesh_node = node
+        cam_pose = np.eye(4)
+        cam_pose[:3, :3] = pose.R_render_cam @ _CV_TO_GL
+        self._scene.set_pose(self._cam_node, cam_pose)
+        # Depth precision: raise znear towards the closest vertex. A triangle's points lie within
+        # one edge of a vertex; near the camera the edges are about the near ring spacing.
+        znear = max(self.znear, min(0.5 * mesh.min_distance, mesh.min_distance - 2 * mesh.near_spacing))
+        zfar = min(self.zfar, max(1.05 * mesh.max_distance + 1.0, 2.0 * znear))
+        self._gl_camera.znear = znear
+        self._gl_camera.zfar = zfar
+        inner = self._renderer._renderer
+        # instance hooks (see their docstrings): single-sample target, raw depth readback
+        inner._read_main_framebuffer = self._read_depth_raw
+        inner._configure_main_framebuffer = self._configure_framebuffer
+        self._renderer.render(self._scene, flags=self._flags, seg_node_map={node: (255, 255, 255)})
+        return znear, zfar
+
+    def _linear_depth(self, znear: float, zfar: float) -> np.ndarray:
+        """Linear depth (metres, 0 = nothing) of every raw pixel, ``(H*W,)`` float64."""
+        raw = self._zbuf.ravel()[self._remap]
+        d = raw * (2.0 / 4294967295.0) - 1.0  # NDC z in [-1, 1]
+        depth = (2.0 * znear * zfar) / (zfar + znear - d * (zfar - znear))
+        depth[raw == 4294967295] = 0.0
+        return depth
+
+    def render_pinhole_depth(self, mesh: TerrainMesh, pose: CameraPose) -> np.ndarray:
+        """Depth (metres along the optical axis, 0 = nothing) of the internal pinhole image,
+        ``(Hp, Wp)`` float32, row 0 at the top (for inspection and tests)."""
+        znear, zfar = self._draw(mesh, pose)
+        raw = self._zbuf[::-1].astype(np.float64)
+        d = raw * (2.0 / 4294967295.0) - 1.0
+        depth = (2.0 * znear * zfar) / (zfar + znear - d * (zfar - znear))
+        depth[raw == 4294967295] = 0.0
+        return depth.astype(np.float32)
+
+    def render(self, mesh: TerrainMesh, pose: CameraPose) -> RenderResult:
+        """Render one frame's labels and depth in the raw (distorted) image geometry.
+
+        Args:
+            mesh: the frame's mesh (from :func:`autoseg.terrain.build_mesh` with this pose).
+            pose: the camera pose (must be the mesh's pose).
+        """
+        if mesh.pose is not pose and not (
+            np.allclose(mesh.pose.position_map, pose.position_map)
+            and np.allclose(mesh.pose.R_render_cam, pose.R_render_cam)
+        ):
+            raise ValueError(
+                "the mesh was built for another pose: its vertices are in that pose's render frame; "
+                "call build_mesh(terrain, pose, camera, spec) for this pose"
+            )
+        if mesh.terrain is None:
+            raise ValueError("the mesh carries no terrain to look classes up in; use build_mesh")
+        cam = self.camera
+        shape = (cam.height, cam.width)
+        if mesh.vertices.size == 0:
+            depth = np.zeros(shape[0] * shape[1])
+        else:
+            depth = self._linear_depth(*self._draw(mesh, pose))
+        hit = depth > 0
+        # ray directions (not unit) in the render frame: R @ (x, y, 1)
+        dirs = self._rays_h @ pose.R_render_cam.T.astype(np.float32)
+        terrain = mesh.terrain
+        known = terrain.known_class
+        t = terrain.landcover_transform
+        k = pose.scale_factor
+        # raster (col, row) of the surface point E = E0 + k * depth * dir_x (same for N)
+        col = depth * (k / t.a) * dirs[:, 0] + (pose.position_map[0] - t.c) / t.a
+        row = depth * (k / t.e) * dirs[:, 1] + (pose.position_map[1] - t.f) / t.e
+        rows, cols = known.shape
+        inside = hit & (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
+        flat = np.where(inside, row.astype(np.intp) * cols + col.astype(np.intp), 0)
+        labels = known.ravel()[flat]
+        labels[~inside] = UNKNOWN
+        # no terrain met: sky above the geometric horizon, unknown below
+        up = dirs[:, 2] * self._inv_norm
+        sky = (~hit) & (up > -np.sin(self.horizon_dip(mesh, pose)))
+        labels[sky] = SKY
+        return RenderResult(labels=labels.reshape(shape), depth=depth.reshape(shape).astype(np.float32))
+
+    @staticmethod
+    def horizon_dip(mesh: TerrainMesh, pose: CameraPose) -> float:
+        """Dip of the geometric horizon below the horizontal, radians (0 if the camera is lower
+        than the lowest terrain in the mesh or the mesh has no known height)."""
+        if not np.isfinite(mesh.min_height):
+            return 0.0
+        dh = pose.height - mesh.min_height
+        if dh <= 0:
+            return 0.0
+        return float(np.arccos(EARTH_RADIUS_M / (EARTH_RADIUS_M + dh)))
+
+
+__all__ = ["LabelRenderer", "RenderResult", "SKY", "UNKNOWN", "NODATA_CLASS"]

@@ -1,0 +1,392 @@
+"""The semantic terrain (land cover + elevation on the campaign's UTM grid) and its render mesh.
+
+:class:`SemanticTerrain` holds both rasters on the map frame (see docs/conventions.md) and samples
+them: heights bilinearly (NaN outside or next to nodata), classes by nearest pixel (255 outside).
+
+:func:`build_mesh` builds, per frame, a camera-facing triangle mesh in the render frame: a **polar
+grid around the camera's nadir** (``n_range`` rings x ``n_lateral + 1`` azimuths) restricted to the
+horizontal sector the camera can see and clipped to a window of ``forward_m`` ahead,
+``backward_m`` behind and ``lateral_m`` across (in the heading of the optical axis). Ring radii grow
+geometrically from ``near_spacing_m`` (full raster resolution) at the nadir to the window's far
+corner, so the mesh is fine where the camera looks close and coarse far away (the paper's
+250 x 200 points for 10 km x 8 km). When the nadir or the zenith is inside the field of view
+(steep views, straight down), the sector is the full circle. Rings beyond the window edge are
+clamped to it (degenerate triangles, harmless), so the index buffer is static.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
+
+import numpy as np
+from affine import Affine
+
+from autoseg.geo.camera import CameraModel
+from autoseg.geo.pose import EARTH_RADIUS_M, CameraPose, render_to_map_xy
+
+NODATA_CLASS = 255
+
+
+def _north_up(transform: Affine, what: str) -> None:
+    if transform.b != 0 or transform.d != 0 or transform.a <= 0 or transform.e >= 0:
+        raise ValueError(
+            f"{what} transform {tuple(transform)[:6]} is not a north-up grid; reproject the raster "
+            "onto the campaign's UTM grid first (autoseg.sources)"
+        )
+
+
+@dataclass
+class SemanticTerrain:
+    """Land cover and elevation on the campaign's map frame.
+
+    Attributes:
+        landcover: uint8 ``(rows, cols)`` class ids, 255 = nodata.
+        landcover_transform: affine transform of ``landcover`` (pixel corners, rasterio style).
+        elevation: float32 ``(rows, cols)`` orthometric heights in metres, NaN = nodata.
+        elevation_transform: affine transform of ``elevation``.
+        crs: the map frame CRS (the campaign's UTM zone), same for both rasters.
+    """
+
+    landcover: np.ndarray
+    landcover_transform: Affine
+    elevation: np.ndarray
+    elevation_transform: Affine
+    crs: str
+
+    def __post_init__(self) -> None:
+        lc = np.asarray(self.landcover)
+        if lc.ndim == 3 and lc.shape[0] == 1:
+            lc = lc[0]
+        if lc.ndim != 2 or lc.dtype != np.uint8:
+            raise ValueError(
+                f"landcover must be a uint8 (rows, cols) array, got {lc.dtype} {lc.shape}"
+            )
+        el = np.asarray(self.elevation)
+        if el.ndim == 3 and el.shape[0] == 1:
+            el = el[0]
+        if el.ndim != 2 or not np.issubdtype(el.dtype, np.floating):
+            raise ValueError(
+                f"elevation must be a float (rows, cols) array with NaN nodata, got {el.dtype} {el.shape}"
+            )
+        self.landcover = np.ascontiguousarray(lc)
+        self.elevation = np.ascontiguousarray(el, dtype=np.float32)
+        _north_up(self.landcover_transform, "landcover")
+        _north_up(self.elevation_transform, "elevation")
+
+    @classmethod
+    def from_rasters(cls, landcover, elevation) -> SemanticTerrain:
+        """Build from two :class:`autoseg.sources.base.GeoRaster` on the same CRS.
+
+        Land cover band 0 is the class raster; its ``nodata`` value (if not 255) becomes 255.
+        Elevation band 0; its ``nodata`` value (if any) becomes NaN.
+        """
+        from pyproj import CRS
+
+        if CRS.from_user_input(landcover.crs) != CRS.from_user_input(elevation.crs):
+            raise ValueError(
+                f"land cover CRS {landcover.crs!r} differs from elevation CRS {elevation.crs!r}; "
+                "reproject both onto the campaign's UTM grid first"
+            )
+        lc = np.asarray(landcover.data)
+        lc = lc[0] if lc.ndim == 3 else lc
+        if landcover.nodata is not None and landcover.nodata != NODATA_CLASS:
+            lc = np.where(lc == landcover.nodata, NODATA_CLASS, lc)
+        if lc.dtype != np.uint8:
+            if np.nanmax(lc) > 255 or np.nanmin(lc) < 0:
+                raise ValueError("land cover ids must fit in uint8 (0-254, 255 = nodata)")
+            lc = lc.astype(np.uint8)
+        el = np.asarray(elevation.data, dtype=np.float32)
+        el = el[0] if el.ndim == 3 else el
+        if elevation.nodata is not None and not np.isnan(elevation.nodata):
+            el = np.where(el == np.float32(elevation.nodata), np.float32(np.nan), el)
+        return cls(lc, landcover.transform, el, elevation.transform, str(landcover.crs))
+
+    @property
+    def landcover_resolution(self) -> float:
+        """Land cover pixel size, metres."""
+        return float(self.landcover_transform.a)
+
+    @property
+    def elevation_resolution(self) -> float:
+        """Elevation pixel size, metres."""
+        return float(self.elevation_transform.a)
+
+    def sample_height(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Bilinear orthometric height at map points (vectorised), NaN outside or next to nodata.
+
+        Pixel values sit at pixel centres; points between the outermost centres and the raster
+        edge take the edge values (clamped).
+        """
+        t = self.elevation_transform
+        e = np.asarray(e, dtype=np.float64)
+        n = np.asarray(n, dtype=np.float64)
+        col = (e - t.c) / t.a - 0.5
+        row = (n - t.f) / t.e - 0.5
+        rows, cols = self.elevation.shape
+        inside = (col >= -0.5) & (col <= cols - 0.5) & (row >= -0.5) & (row <= rows - 0.5)
+        col = np.clip(col, 0.0, cols - 1.0)
+        row = np.clip(row, 0.0, rows - 1.0)
+        c0 = np.minimum(col.astype(np.intp), max(cols - 2, 0))
+        r0 = np.minimum(row.astype(np.intp), max(rows - 2, 0))
+        fc = col - c0
+        fr = row - r0
+        c1 = np.minimum(c0 + 1, cols - 1)
+        r1 = np.minimum(r0 + 1, rows - 1)
+        z = self.elevation
+        h = (z[r0, c0] * (1 - fc) + z[r0, c1] * fc) * (1 - fr) + (
+            z[r1, c0] * (1 - fc) + z[r1, c1] * fc
+        ) * fr
+        return np.where(inside, h, np.nan)
+
+    def sample_class(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Land cover id (nearest pixel) at map points (vectorised), 255 outside the raster."""
+        return _nearest(self.landcover, self.landcover_transform, e, n)
+
+    @cached_property
+    def known_class(self) -> np.ndarray:
+        """Land cover with 255 also where the elevation is unknown (used per rendered pixel)."""
+        rows, cols = self.landcover.shape
+        t = self.landcover_transform
+        out = self.landcover.copy()
+        for r in range(0, rows, 512):  # row blocks bound the memory; not a per-pixel loop
+            rr, cc = np.mgrid[r : min(r + 512, rows), 0:cols]
+            e = t.c + (cc + 0.5) * t.a
+            n = t.f + (rr + 0.5) * t.e
+            out[r : r + 512][np.isnan(self.sample_height(e, n))] = NODATA_CLASS
+        return out
+
+    def sample_known_class(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Like :meth:`sample_class`, but 255 where the elevation is unknown too."""
+        return _nearest(self.known_class, self.landcover_transform, e, n)
+
+
+def _nearest(raster: np.ndarray, t: Affine, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+    e = np.asarray(e)
+    n = np.asarray(n)
+    col = np.floor((e - t.c) * (1.0 / t.a)).astype(np.intp)
+    row = np.floor((n - t.f) * (1.0 / t.e)).astype(np.intp)
+    rows, cols = raster.shape
+    inside = (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
+    out = raster[np.where(inside, row, 0), np.where(inside, col, 0)]
+    return np.where(inside, out, np.uint8(NODATA_CLASS)).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class MeshSpec:
+    """Size and sampling of the per-frame terrain mesh.
+
+    Attributes:
+        forward_m: window length ahead of the camera (along the optical axis' heading), metres.
+        lateral_m: window width across the heading (centred on the camera), metres.
+        n_range: number of range rings (from the nadir to the window's far corner).
+        n_lateral: number of azimuth intervals across the visible sector (``n_lateral + 1``
+            azimuths).
+        near_spacing_m: ring spacing at the nadir; default: the finer raster resolution.
+        backward_m: window length behind the camera; default ``lateral_m / 2`` (what a steep or
+            rolled camera may see under and behind itself).
+        sector_margin: extra azimuth intervals added on each side of the visible sector.
+    """
+
+    forward_m: float = 10_000.0
+    lateral_m: float = 8_000.0
+    n_range: int = 250
+    n_lateral: int = 200
+    near_spacing_m: float | None = None
+    backward_m: float | None = None
+    sector_margin: int = 2
+
+    def __post_init__(self) -> None:
+        if self.forward_m <= 0 or self.lateral_m <= 0:
+            raise ValueError("MeshSpec forward_m and lateral_m must be positive metres")
+        if self.n_range < 3 or self.n_lateral < 2:
+            raise ValueError("MeshSpec needs n_range >= 3 and n_lateral >= 2")
+        if self.near_spacing_m is not None and self.near_spacing_m <= 0:
+            raise ValueError("MeshSpec near_spacing_m must be positive (or None for the default)")
+
+
+@dataclass
+class TerrainMesh:
+    """A terrain mesh in one pose's render frame.
+
+    Attributes:
+        vertices: float32 ``(N, 3)`` render-frame vertices (metres; camera at the origin).
+        faces: int32 ``(M, 3)`` vertex indices (static for a given spec).
+        face_class: uint8 ``(M,)`` land cover id at each face centroid; 255 where the class is
+            nodata or a vertex height is unknown.
+        pose: the pose whose render frame the vertices are in.
+        terrain: the terrain the mesh was sampled from (the renderer looks classes up in it per
+            pixel, so labels keep the raster's full resolution however coarse the mesh is).
+        min_height: lowest known terrain height (map frame, metres) among the vertices; NaN if none.
+        min_distance: smallest vertex distance from the camera, metres.
+        max_distance: largest vertex distance from the camera, metres.
+        near_spacing: ring spacing at the nadir, metres.
+        vertex_known: bool ``(N,)``, whether each vertex's height came from the DEM.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    face_class: np.ndarray
+    pose: CameraPose
+    terrain: SemanticTerrain | None = None
+    min_height: float = float("nan")
+    min_distance: float = 0.0
+    max_distance: float = 0.0
+    near_spacing: float = 0.0
+    vertex_known: np.ndarray | None = field(default=None, repr=False)
+
+
+@lru_cache(maxsize=8)
+def _grid_faces(n_range: int, n_az: int) -> np.ndarray:
+    """Static triangle index buffer of an ``n_range x n_az`` vertex grid (row-major)."""
+    j, i = np.mgrid[0 : n_range - 1, 0 : n_az - 1]
+    a = (j * n_az + i).ravel()
+    b = a + n_az
+    quads = np.stack([a, b, b + 1, a, b + 1, a + 1], axis=1).reshape(-1, 3)
+    out = quads.astype(np.int32)
+    out.setflags(write=False)
+    return out
+
+
+def ring_radii(near_spacing: float, far: float, n: int) -> np.ndarray:
+    """``n`` radii from 0 to ``far`` whose spacing starts at ``near_spacing`` and grows geometrically."""
+    if near_spacing * (n - 1) >= far:
+        return np.linspace(0.0, far, n)
+    lo, hi = 1.0 + 1e-12, 2.0
+    target = far / near_spacing
+    for _ in range(80):  # bisection on a scalar ratio q: (q^(n-1) - 1) / (q - 1) = far / s
+        q = 0.5 * (lo + hi)
+        if (q ** (n - 1) - 1.0) / (q - 1.0) > target:
+            hi = q
+        else:
+            lo = q
+    q = 0.5 * (lo + hi)
+    r = near_spacing * (q ** np.arange(n) - 1.0) / (q - 1.0)
+    r *= far / r[-1]
+    return r
+
+
+@lru_cache(maxsize=16)
+def _fov_outline(camera: CameraModel) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """Undistorted rays ``(x, y, 1)`` of the image border and the bounding box of all pixels."""
+    xy = camera.normalized_pixel_grid()
+    edge = np.concatenate([xy[0], xy[-1], xy[:, 0], xy[:, -1]])
+    lo = xy.reshape(-1, 2).min(axis=0)
+    hi = xy.reshape(-1, 2).max(axis=0)
+    return np.column_stack([edge, np.ones(len(edge))]), (lo[0], lo[1], hi[0], hi[1])
+
+
+def _view_sector(camera: CameraModel, pose: CameraPose) -> tuple[float, float, float]:
+    """Horizontal sector seen by the camera: ``(start azimuth, width, heading)`` radians.
+
+    Azimuths are mathematical angles in the render frame (from +x = grid east, counter-clockwise).
+    """
+    edge_rays, (xmin, ymin, xmax, ymax) = _fov_outline(camera)
+    r = pose.R_render_cam
+    rays = edge_rays @ r.T
+    axis = r[:, 2]
+    horiz = np.hypot(axis[0], axis[1])
+    if horiz > 0.05:
+        heading = float(np.arctan2(axis[1], axis[0]))
+    else:  # looking (nearly) straight up or down: the top of the image is "ahead"
+        up = -r[:, 1] * np.sign(-axis[2])
+        heading = float(np.arctan2(up[1], up[0]))
+    # Nadir / zenith inside the (bounding box of the) field of view: the full circle.
+    for vertical in (np.array([0.0, 0.0, -1.0]), np.array([0.0, 0.0, 1.0])):
+        v = r.T @ vertical
+        if v[2] > 1e-9:
+            x, y = v[0] / v[2], v[1] / v[2]
+            if xmin <= x <= xmax and ymin <= y <= ymax:
+                return heading - np.pi, 2.0 * np.pi, heading
+    az = np.arctan2(rays[:, 1], rays[:, 0])
+    centre = float(np.arctan2(np.sin(az).mean(), np.cos(az).mean()))
+    rel = np.angle(np.exp(1j * (az - centre)))
+    lo, hi = float(rel.min()), float(rel.max())
+    if hi - lo >= np.pi * 1.999:
+        return heading - np.pi, 2.0 * np.pi, heading
+    return centre + lo, hi - lo, heading
+
+
+def build_mesh(
+    terrain: SemanticTerrain,
+    pose: CameraPose,
+    camera: CameraModel,
+    spec: MeshSpec = MeshSpec(),
+    *,
+    curvature: bool = True,
+) -> TerrainMesh:
+    """Build the camera-facing terrain mesh of one frame (see the module docstring).
+
+    Args:
+        terrain: land cover + elevation on the map frame.
+        pose: the camera pose; vertices are in its render frame.
+        camera: the camera model (its field of view sets the azimuth sector).
+        spec: window size and sampling.
+        curvature: apply the Earth-curvature drop (conventions); on by default.
+
+    Returns:
+        the :class:`TerrainMesh`. Vertices with unknown height are put at the lowest known height
+        (so that they still hide what is behind them) and their faces get class 255.
+    """
+    if pose.crs and terrain.crs and pose.crs != terrain.crs:
+        from pyproj import CRS
+
+        if CRS.from_user_input(pose.crs) != CRS.from_user_input(terrain.crs):
+            raise ValueError(
+                f"pose map frame {pose.crs!r} differs from the terrain CRS {terrain.crs!r}"
+            )
+    near = spec.near_spacing_m or min(terrain.landcover_resolution, terrain.elevation_resolution)
+    backward = spec.lateral_m / 2 if spec.backward_m is None else spec.backward_m
+    half = spec.lateral_m / 2
+    start, width, heading = _view_sector(camera, pose)
+    n_az = spec.n_lateral + 1
+    if width < 2 * np.pi:
+        step = width / spec.n_lateral
+        m = spec.sector_margin * step
+        width = min(width + 2 * m, 2 * np.pi)
+        start -= m
+    theta = start + width * np.linspace(0.0, 1.0, n_az)
+    # distance from the nadir to the window edge along each azimuth
+    phi = theta - heading
+    ca, sa = np.cos(phi), np.sin(phi)
+    with np.errstate(divide="ignore"):
+        t_along = np.where(ca > 0, spec.forward_m / ca, backward / -ca)
+        t_across = np.where(sa != 0, half / np.abs(sa), np.inf)
+    rmax = np.minimum(t_along, t_across)
+    radii = ring_radii(near, float(rmax.max()), spec.n_range)
+    r = np.minimum(radii[:, None], rmax[None, :])  # (n_range, n_az)
+    x = (r * np.cos(theta)[None, :]).ravel()
+    y = (r * np.sin(theta)[None, :]).ravel()
+    e, n = render_to_map_xy(x, y, pose)
+    h = terrain.sample_height(e, n)
+    known = np.isfinite(h)
+    min_h = float(h[known].min()) if known.any() else float("nan")
+    h = np.where(known, h, min_h if known.any() else 0.0)
+    z = h - pose.position_map[2]
+    if curvature:
+        z -= (x * x + y * y) / (2.0 * EARTH_RADIUS_M)
+    vertices = np.column_stack([x, y, z]).astype(np.float32)
+    faces = _grid_faces(spec.n_range, n_az)
+    # class of both triangles of a grid cell: the land cover at the cell's centre
+    eg = e.reshape(spec.n_range, n_az)
+    ng = n.reshape(spec.n_range, n_az)
+    kg = known.reshape(spec.n_range, n_az)
+    cell_class = terrain.sample_class(
+        0.5 * (eg[:-1, :-1] + eg[1:, 1:]), 0.5 * (ng[:-1, :-1] + ng[1:, 1:])
+    )
+    cell_known = kg[:-1, :-1] & kg[1:, :-1] & kg[:-1, 1:] & kg[1:, 1:]
+    cell_class[~cell_known] = NODATA_CLASS
+    face_class = np.repeat(cell_class.ravel(), 2)
+    dist = np.sqrt(x * x + y * y + z * z)
+    return TerrainMesh(
+        vertices=vertices,
+        faces=faces,
+        face_class=face_class,
+        pose=pose,
+        terrain=terrain,
+        min_height=min_h,
+        min_distance=float(dist.min()),
+        max_distance=float(dist.max()),
+        near_spacing=float(radii[1] - radii[0]),
+        vertex_known=known,
+    )
