@@ -1,0 +1,135 @@
+"""Deterministic, resolution-independent 2D noise for the procedural world.
+
+Gradient (Perlin) noise on an integer lattice whose gradients come from a hash of the lattice
+coordinates and a seed, so a field can be evaluated at any set of points (any resolution, any
+area, any order) and always gives the same value at the same place. All functions are vectorised
+over numpy arrays of coordinates in metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_GRADIENTS = np.stack(
+    [np.cos(2 * np.pi * np.arange(16) / 16), np.sin(2 * np.pi * np.arange(16) / 16)], axis=1
+).astype(np.float32)
+# Standard deviation of single-octave gradient noise with these gradients (measured over 1e6
+# random points); fractal sums are divided by it so that fields have unit standard deviation.
+_PERLIN_STD = 0.2158
+
+
+def hash_uint64(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
+    """A well-mixed 64-bit hash of integer lattice coordinates and a seed (splitmix64 finaliser)."""
+    ux = np.asarray(ix, dtype=np.int64).view(np.uint64)
+    uy = np.asarray(iy, dtype=np.int64).view(np.uint64)
+    s = np.uint64((seed * 0x2545F4914F6CDD1D + 0x632BE59BD9B4E019) & 0xFFFFFFFFFFFFFFFF)
+    with np.errstate(over="ignore"):
+        h = (ux * np.uint64(0x9E3779B185EBCA87)) ^ (uy * np.uint64(0xC2B2AE3D27D4EB4F)) ^ s
+        h ^= h >> np.uint64(31)
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h ^= h >> np.uint64(29)
+        h *= np.uint64(0x94D049BB133111EB)
+        h ^= h >> np.uint64(32)
+    return h
+
+
+def hash_unit(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
+    """Uniform values in ``[0, 1)`` from :func:`hash_uint64` (one per lattice cell)."""
+    return (hash_uint64(ix, iy, seed) >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+
+
+def perlin(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
+    """Single-octave gradient noise at lattice coordinates ``(x, y)`` (unit lattice spacing).
+
+    ``x`` and ``y`` broadcast against each other (``(1, W)`` and ``(H, 1)`` for a grid is the
+    fast case). When the points span a compact block of lattice cells, the lattice gradients are
+    hashed once into a table and gathered; otherwise every corner is hashed directly.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx = (x - x0).astype(np.float32)
+    fy = (y - y0).astype(np.float32)
+    ix = x0.astype(np.int64)
+    iy = y0.astype(np.int64)
+    shape = np.broadcast_shapes(x.shape, y.shape)
+    n_points = int(np.prod(shape)) if shape else 1
+    ixmin, iymin = int(ix.min()), int(iy.min())
+    nx, ny = int(ix.max()) - ixmin + 2, int(iy.max()) - iymin + 2
+    if nx * ny <= 4 * n_points + 4096:
+        lx = np.arange(ixmin, ixmin + nx, dtype=np.int64)[None, :]
+        ly = np.arange(iymin, iymin + ny, dtype=np.int64)[:, None]
+        k = (hash_uint64(lx, ly, seed) & np.uint64(15)).astype(np.intp).ravel()
+        gx_table = _GRADIENTS[k, 0]
+        gy_table = _GRADIENTS[k, 1]
+        flat = (iy - iymin) * nx + (ix - ixmin)
+
+        def corner(dx: int, dy: int) -> np.ndarray:
+            j = flat + (dy * nx + dx)
+            return np.take(gx_table, j) * (fx - dx) + np.take(gy_table, j) * (fy - dy)
+
+    else:
+
+        def corner(dx: int, dy: int) -> np.ndarray:
+            k = (hash_uint64(ix + dx, iy + dy, seed) & np.uint64(15)).astype(np.intp)
+            return _GRADIENTS[k, 0] * (fx - dx) + _GRADIENTS[k, 1] * (fy - dy)
+
+    u = fx * fx * fx * (fx * (fx * 6 - 15) + 10)
+    v = fy * fy * fy * (fy * (fy * 6 - 15) + 10)
+    c00 = corner(0, 0)
+    c10 = corner(1, 0)
+    c01 = corner(0, 1)
+    c11 = corner(1, 1)
+    n0 = c00 + u * (c10 - c00)
+    n1 = c01 + u * (c11 - c01)
+    return np.broadcast_to(n0 + v * (n1 - n0), shape)
+
+
+def fbm(
+    x: np.ndarray,
+    y: np.ndarray,
+    wavelength: float,
+    seed: int,
+    octaves: int = 4,
+    persistence: float = 0.5,
+    min_wavelength: float = 0.0,
+) -> np.ndarray:
+    """Fractal (multi-octave) gradient noise with about unit standard deviation.
+
+    Args:
+        x: Easting-like coordinates in metres.
+        y: Northing-like coordinates in metres (same shape as ``x``).
+        wavelength: Lattice spacing of the coarsest octave in metres.
+        seed: Seed of the field; octaves use derived seeds.
+        octaves: Number of octaves, each at half the wavelength of the previous one.
+        persistence: Amplitude ratio between successive octaves.
+        min_wavelength: Octaves shorter than this are left out (band-limit a field to a grid:
+            pass twice the pixel size). The normalisation still counts them, so a band-limited
+            field is the full field without its finest detail, not a rescaled one.
+
+    Returns:
+        An array shaped like ``x``, mean about 0, standard deviation about 1.
+    """
+    if wavelength <= 0:
+        raise ValueError(f"noise wavelength must be positive, got {wavelength}")
+    total = np.zeros(np.broadcast_shapes(np.shape(x), np.shape(y)), dtype=np.float32)
+    norm = 0.0
+    amp = 1.0
+    freq = 1.0 / wavelength
+    for k in range(octaves):
+        if wavelength / 2**k < min_wavelength:
+            norm += amp * amp * sum(persistence ** (2 * j) for j in range(octaves - k))
+            break
+        # Offset each octave so that lattice points of different octaves do not coincide.
+        total += amp * perlin(x * freq + 17.31 * k, y * freq - 9.77 * k, seed * 131 + k)
+        norm += amp * amp
+        amp *= persistence
+        freq *= 2.0
+    return total / (np.sqrt(norm) * _PERLIN_STD)
+
+
+def smoothstep(edge0: float | np.ndarray, edge1: float | np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Hermite step from 0 at ``edge0`` to 1 at ``edge1`` (vectorised)."""
+    t = np.clip((x - edge0) / (edge1 - edge0), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)

@@ -1,0 +1,179 @@
+"""The satellite / aerial view of a synth world: Dynamic-World-like 10 m land cover, a 3 m DEM,
+NAIP-like 1 m RGB-NIR imagery, and GeoTIFF writing (tiled, deflate, atomic).
+
+Errors put into the 10 m land cover, as a real 10 m product has them:
+
+* each 10 m pixel is decided from its 3 x 3 sub-pixel class fractions, smoothed by a Gaussian of
+  about one pixel (the context a 10 m classifier sees), so mixed pixels take a majority-ish class
+  and thin features (6 m roads, 3.5 m driveways, hedgerows) are often lost;
+* spatially correlated confusion between grass, crops and shrub (and a little trees/shrub);
+* a misregistration of a few metres (the whole product shifted);
+* written in EPSG:4326 after a nearest-neighbour warp, like an Earth Engine export.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import rasterio
+from affine import Affine
+from pyproj import CRS
+from rasterio.warp import Resampling, calculate_default_transform, reproject
+from scipy.ndimage import gaussian_filter
+
+from autoseg.synth.noise import fbm
+from autoseg.synth.world import BARE, CROPS, GRASS, WATER, WorldLayers
+
+DW_BANDS = (
+    "water", "trees", "grass", "flooded_vegetation", "crops", "shrub_and_scrub", "built", "bare",
+    "snow_and_ice",
+)  # fmt: skip
+
+
+def write_geotiff(
+    path: Path,
+    data: np.ndarray,
+    transform: Affine,
+    crs: CRS | str | int,
+    nodata: float | int | None,
+    descriptions: tuple[str, ...] = (),
+) -> Path:
+    """Write ``data`` (``(bands, rows, cols)`` or ``(rows, cols)``) as a tiled, deflated GeoTIFF.
+
+    The file is written under a temporary name in the same folder and renamed into place.
+    """
+    data = data[None] if data.ndim == 2 else data
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    predictor = 3 if np.issubdtype(data.dtype, np.floating) else 2
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.tif", dir=path.parent)
+    os.close(fd)
+    try:
+        with rasterio.open(
+            tmp, "w", driver="GTiff", width=data.shape[2], height=data.shape[1], count=data.shape[0],
+            dtype=data.dtype, crs=CRS.from_user_input(crs), transform=transform, nodata=nodata,
+            tiled=True, blockxsize=256, blockysize=256, compress="deflate", predictor=predictor,
+            interleave="band" if data.shape[0] > 1 else "pixel",
+        ) as dst:  # fmt: skip
+            dst.write(data)
+            for i, name in enumerate(descriptions, start=1):
+                dst.set_band_description(i, name)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def warp(
+    data: np.ndarray,
+    transform: Affine,
+    src_crs: CRS,
+    dst_crs: CRS | str | int,
+    resolution: float | tuple[float, float],
+    resampling: Resampling,
+    nodata: float | int,
+) -> tuple[np.ndarray, Affine]:
+    """Reproject ``(bands, rows, cols)`` to ``dst_crs`` at ``resolution`` (in its units)."""
+    data = data[None] if data.ndim == 2 else data
+    dst_crs = CRS.from_user_input(dst_crs)
+    rows, cols = data.shape[1:]
+    left, top = transform.c, transform.f
+    right, bottom = left + transform.a * cols, top + transform.e * rows
+    dst_t, w, h = calculate_default_transform(
+        src_crs, dst_crs, cols, rows, left, bottom, right, top, resolution=resolution
+    )
+    out = np.full((data.shape[0], h, w), nodata, dtype=data.dtype)
+    reproject(
+        data, out, src_transform=transform, src_crs=src_crs, dst_transform=dst_t, dst_crs=dst_crs,
+        resampling=resampling, src_nodata=nodata, dst_nodata=nodata,
+    )  # fmt: skip
+    return out, dst_t
+
+
+def dynamic_world(
+    coarse: WorldLayers, seed: int, misregistration_m: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray, Affine]:
+    """A Dynamic-World-like 10 m product from a world rasterised at 10/3 m (UTM).
+
+    Args:
+        coarse: the world on a UTM grid of 10/3 m pixels whose shape is a multiple of 3.
+        seed: seed of the confusion fields.
+        misregistration_m: ``(dx, dy)`` metres by which the product is shifted (east, north).
+
+    Returns:
+        ``(label, probabilities, transform)``: uint8 ``(rows, cols)`` Dynamic World ids, float32
+        ``(9, rows, cols)`` class probabilities, and the (shifted) UTM transform at 10 m.
+    """
+    t = coarse.transform
+    if abs(t.a * 3 - 10.0) > 1e-6:
+        raise ValueError(f"dynamic_world needs the world at 10/3 m, got {t.a} m pixels")
+    dw = coarse.dw
+    rows, cols = dw.shape[0] // 3, dw.shape[1] // 3
+    dw = dw[: rows * 3, : cols * 3]
+    frac = np.zeros((9, rows, cols), np.float32)
+    for k in range(9):
+        frac[k] = (dw == k).reshape(rows, 3, cols, 3).mean(axis=(1, 3))
+    smooth = np.stack([gaussian_filter(f, 0.8) for f in frac])
+    xs = (t.c + 10.0 * (np.arange(cols) + 0.5))[None, :]
+    ys = (t.f - 10.0 * (np.arange(rows) + 0.5))[:, None]
+    logits = np.log(0.75 * frac + 0.25 * smooth + 0.03)
+    confusion = {2: 0.55, 4: 0.55, 5: 0.55, 1: 0.25, 3: 0.3, 6: 0.2, 7: 0.35}
+    for k, amp in confusion.items():
+        logits[k] += amp * fbm(xs, ys, 300.0, seed * 17 + k, octaves=3)
+    logits[3] -= 0.8  # flooded vegetation is rarely called
+    logits[8] = -12.0  # no snow
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 9101]))
+    logits += rng.normal(0.0, 0.15, logits.shape).astype(np.float32)
+    logits = 3.0 * logits
+    logits -= logits.max(axis=0, keepdims=True)
+    prob = np.exp(logits)
+    prob /= prob.sum(axis=0, keepdims=True)
+    label = prob.argmax(axis=0).astype(np.uint8)
+    dx, dy = misregistration_m
+    transform = Affine(10.0, 0.0, t.c + dx, 0.0, -10.0, t.f + dy)
+    return label, prob.astype(np.float32), transform
+
+
+# Mean NAIP-like reflectance (R, G, B, NIR; 0-255) and texture amplitude per material.
+_NAIP_MEAN = np.array(
+    [
+        [38, 52, 60, 18],  # water
+        [48, 72, 45, 150],  # trees
+        [98, 122, 78, 135],  # grass
+        [70, 90, 70, 95],  # wetland
+        [120, 128, 82, 160],  # crops
+        [112, 112, 80, 120],  # shrub
+        [82, 82, 84, 70],  # road
+        [140, 118, 92, 110],  # bare
+        [150, 140, 135, 120],  # roof
+        [175, 172, 165, 150],  # concrete
+        [185, 175, 155, 140],  # gravel
+    ],
+    dtype=np.float32,
+)
+_NAIP_TEXTURE = np.array([3, 14, 8, 8, 10, 10, 4, 9, 18, 5, 8], dtype=np.float32)
+
+
+def naip(fine: WorldLayers, seed: int) -> np.ndarray:
+    """NAIP-like uint8 ``(4, rows, cols)`` R, G, B, NIR imagery of a world grid (1 m)."""
+    t = fine.transform
+    rows, cols = fine.material.shape
+    xs = (t.c + t.a * (np.arange(cols) + 0.5))[None, :]
+    ys = (t.f + t.e * (np.arange(rows) + 0.5))[:, None]
+    mat = fine.material
+    tex = fbm(xs, ys, 12.0, seed * 23 + 1, octaves=3) + 0.5 * fbm(xs, ys, 90.0, seed * 23 + 2, 2)
+    shade = np.clip(fine.thermal_offset / 4.0, -1, 1)  # canopy shadows share the thermal shade
+    out = _NAIP_MEAN[mat].transpose(2, 0, 1) + _NAIP_TEXTURE[mat][None] * tex[None]
+    out += 10.0 * shade[None] * (mat != WATER)[None]
+    # crops and bare fields: per-field brightness so parcels differ
+    fields = np.isin(mat, (CROPS, BARE, GRASS))
+    out[:, fields] += 8.0 * fbm(xs, ys, 160.0, seed * 23 + 3, 2)[fields][None]
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
+__all__ = ["DW_BANDS", "dynamic_world", "naip", "warp", "write_geotiff"]
