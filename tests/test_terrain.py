@@ -1,0 +1,130 @@
+import numpy as np
+import pytest
+from affine import Affine
+
+from autoseg.geo.camera import CameraModel, CameraMount
+from autoseg.geo.pose import EARTH_RADIUS_M, camera_pose
+from autoseg.geo.rotations import quat_from_euler_zyx
+from autoseg.geo.utm import MapFrame
+from autoseg.sources.base import GeoRaster
+from autoseg.terrain import MeshSpec, SemanticTerrain, build_mesh, ring_radii
+
+CRS = "EPSG:32611"
+X0, Y1 = 500_000.0, 4_430_000.0
+
+
+def plane_terrain(a=0.1, b=-0.2, c=50.0, lc_res=10.0, el_res=3.0, size_m=3000.0):
+    nl = int(size_m / lc_res)
+    ne = int(size_m / el_res)
+    lc = (np.arange(nl)[None, :] % 7 + 10 * (np.arange(nl)[:, None] % 3)).astype(np.uint8)
+    cc, rr = np.meshgrid(np.arange(ne), np.arange(ne))
+    el = (c + a * (cc + 0.5) * el_res + b * (rr + 0.5) * el_res).astype(np.float32)
+    return SemanticTerrain(
+        lc, Affine(lc_res, 0, X0, 0, -lc_res, Y1), el, Affine(el_res, 0, X0, 0, -el_res, Y1), CRS
+    )
+
+
+def test_sample_height_bilinear_is_exact_on_a_plane():
+    t = plane_terrain()
+    rng = np.random.default_rng(1)
+    e = X0 + rng.uniform(2, 2990, 1000)
+    n = Y1 - rng.uniform(2, 2990, 1000)
+    h = t.sample_height(e, n)
+    np.testing.assert_allclose(h, 50.0 + 0.1 * (e - X0) - 0.2 * (Y1 - n), atol=2e-3)  # float32 DEM
+
+
+def test_sample_height_nan_outside_and_near_nodata():
+    t = plane_terrain()
+    assert np.isnan(t.sample_height(np.array([X0 - 5, X0 + 3001]), np.array([Y1 - 10, Y1 - 10]))).all()
+    el = t.elevation.copy()
+    el[100, 100] = np.nan
+    t2 = SemanticTerrain(t.landcover, t.landcover_transform, el, t.elevation_transform, CRS)
+    e = X0 + 100.5 * 3.0
+    n = Y1 - 100.5 * 3.0
+    assert np.isnan(t2.sample_height(e + 1.0, n - 1.0))
+    assert np.isfinite(t2.sample_height(e + 10.0, n))
+
+
+def test_sample_class_nearest_and_outside():
+    t = plane_terrain()
+    e = np.array([X0 + 0.1, X0 + 15.0, X0 + 29.99, X0 - 0.01, X0 + 5])
+    n = np.array([Y1 - 0.1, Y1 - 15.0, Y1 - 25.0, Y1 - 5, Y1 + 0.01])
+    np.testing.assert_array_equal(t.sample_class(e, n), [0, 11, 22, 255, 255])
+
+
+def test_from_rasters_validates_crs_and_nodata():
+    lc = GeoRaster(np.array([[[1, 0], [3, 4]]], np.uint8), Affine(10, 0, X0, 0, -10, Y1), CRS, 0)
+    el = GeoRaster(np.array([[[1.0, -9999.0], [3.0, 4.0]]], np.float32), Affine(10, 0, X0, 0, -10, Y1), CRS, -9999.0)
+    t = SemanticTerrain.from_rasters(lc, el)
+    assert t.landcover[0, 1] == 255 and np.isnan(t.elevation[0, 1])
+    other = GeoRaster(el.data, el.transform, "EPSG:32612", None)
+    with pytest.raises(ValueError, match="differs"):
+        SemanticTerrain.from_rasters(lc, other)
+    with pytest.raises(ValueError, match="uint8"):
+        SemanticTerrain(np.zeros((2, 2), np.int32), lc.transform, el.data[0], el.transform, CRS)
+    with pytest.raises(ValueError, match="north-up"):
+        SemanticTerrain(lc.data[0], Affine(10, 1, X0, 0, -10, Y1), el.data[0], el.transform, CRS)
+
+
+def test_ring_radii_geometric():
+    r = ring_radii(3.0, 10_000.0, 250)
+    assert r[0] == 0 and r[-1] == pytest.approx(10_000.0)
+    dr = np.diff(r)
+    assert dr[0] == pytest.approx(3.0, rel=1e-6)
+    np.testing.assert_allclose(dr[1:] / dr[:-1], dr[1] / dr[0], rtol=1e-9)
+    np.testing.assert_allclose(ring_radii(10.0, 100.0, 11), np.arange(11) * 10.0)
+
+
+def _pose(t, ypr_deg, h=200.0):
+    frame = MapFrame(CRS)
+    lat, lon = frame.to_geographic(X0 + 1500.0, Y1 - 1500.0)
+    return camera_pose(float(lat), float(lon), h, quat_from_euler_zyx(*np.radians(ypr_deg)),
+                       CameraMount((0.5, 0.5, 0.5, 0.5)), frame)
+
+
+def test_build_mesh_geometry_classes_and_static_faces():
+    t = plane_terrain()
+    cam = CameraModel(640, 512, 500.0, 500.0, 319.5, 255.5)
+    pose = _pose(t, (30.0, -30.0, 0.0))
+    spec = MeshSpec(forward_m=1000.0, lateral_m=800.0)
+    m = build_mesh(t, pose, cam, spec)
+    assert m.vertices.shape == (250 * 201, 3) and m.vertices.dtype == np.float32
+    assert m.faces.shape == (249 * 200 * 2, 3) and m.faces.dtype == np.int32
+    assert m.face_class.shape == (m.faces.shape[0],) and m.face_class.dtype == np.uint8
+    assert m.near_spacing == pytest.approx(3.0)  # the finer raster (DEM 3 m)
+    # heights: vertices lie on the plane, minus the curvature drop, relative to the camera
+    e = pose.easting + pose.scale_factor * m.vertices[:, 0].astype(float)
+    n = pose.northing + pose.scale_factor * m.vertices[:, 1].astype(float)
+    d2 = m.vertices[:, 0].astype(float) ** 2 + m.vertices[:, 1].astype(float) ** 2
+    expect = 50.0 + 0.1 * (e - X0) - 0.2 * (Y1 - n) - pose.height - d2 / (2 * EARTH_RADIUS_M)
+    known = m.vertex_known
+    assert known.mean() > 0.5
+    np.testing.assert_allclose(m.vertices[known, 2], expect[known], atol=0.05)
+    # face classes: known faces carry raster ids, faces with an unknown vertex are 255
+    f_known = known[m.faces].all(axis=1)
+    assert np.all(m.face_class[~f_known] == 255)
+    assert set(np.unique(m.face_class[f_known])) <= set(np.unique(t.landcover)) | {255}
+    # static index buffer
+    m2 = build_mesh(t, _pose(t, (80.0, -20.0, 5.0)), cam, spec)
+    assert m2.faces is m.faces
+    # window: nothing beyond forward/lateral limits in the heading frame
+    axis = pose.optical_axis_render[:2] / np.linalg.norm(pose.optical_axis_render[:2])
+    along = m.vertices[:, :2] @ axis
+    across = m.vertices[:, :2] @ np.array([-axis[1], axis[0]])
+    assert along.max() <= 1000.0 + 1e-3 and np.abs(across).max() <= 400.0 + 1e-3
+
+
+def test_straight_down_view_gets_full_circle():
+    t = plane_terrain()
+    cam = CameraModel(320, 256, 300.0, 300.0, 159.5, 127.5)
+    m = build_mesh(t, _pose(t, (0.0, -90.0, 0.0)), cam, MeshSpec(forward_m=500.0, lateral_m=500.0))
+    az = np.arctan2(m.vertices[:, 1], m.vertices[:, 0])
+    hist = np.histogram(az[np.hypot(m.vertices[:, 0], m.vertices[:, 1]) > 1], bins=12, range=(-np.pi, np.pi))[0]
+    assert np.all(hist > 0)
+
+
+def test_mesh_spec_validation():
+    with pytest.raises(ValueError):
+        MeshSpec(forward_m=-1)
+    with pytest.raises(ValueError):
+        MeshSpec(n_range=2)
