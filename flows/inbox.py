@@ -1,0 +1,121 @@
+"""The inbox flow: on a schedule, start one campaign flow run per new or changed campaign.
+
+Each scan (see :mod:`autoseg.inbox` for the rules) decides per folder of the inbox; for every
+ready, valid, new or changed campaign it creates a flow run of the campaign deployment through
+the Prefect API (``run_deployment(..., timeout=0)``: it returns as soon as the run is scheduled;
+a worker runs it). The run carries an idempotency key made of the folder name and the manifest
+hash, so even two overlapping scans cannot start a campaign version twice. Invalid campaigns are
+listed in a markdown artifact with their errors and are not validated again until they change.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from prefect import flow, get_run_logger
+from prefect.artifacts import create_markdown_artifact
+from prefect.deployments import run_deployment
+
+from autoseg import inbox as lib
+from autoseg.campaign import load_campaign
+
+CAMPAIGN_DEPLOYMENT = "label-campaign/campaign"
+
+
+def validate_campaign(folder: Path) -> None:
+    """Raise :class:`autoseg.config.CampaignError` when the campaign cannot be labelled."""
+    camp = load_campaign(folder)
+    if camp.frame_count == 0:
+        raise ValueError(f"{folder}: none of its frames can be labelled (all skipped: see `autoseg validate`)")
+
+
+def report_markdown(inbox: str, decisions: list[lib.Decision], runs: dict[str, str]) -> str:
+    """The scan as a markdown table (the flow run's artifact)."""
+    lines = [f"### Inbox scan of `{inbox}`", "", "| campaign | action | manifest | detail |", "|---|---|---|---|"]
+    for d in decisions:
+        detail = d.reason.replace("|", "\\|").replace("\n", "<br>")
+        if d.name in runs:
+            detail = f"flow run `{runs[d.name]}` ({d.reason})"
+        lines.append(f"| {d.name} | **{d.action}** | {(d.key or '-')[:12]} | {detail} |")
+    invalid = [d for d in decisions if d.action == "invalid"]
+    if invalid:
+        lines += ["", "#### Invalid campaigns (fix them; they are checked again once their manifest changes)"]
+        for d in invalid:
+            lines += ["", f"**{d.name}**", "", "```", d.reason, "```"]
+    if not decisions:
+        lines.append("| (empty) | | | |")
+    return "\n".join(lines)
+
+
+@flow(name="campaign-inbox", flow_run_name="scan {inbox}")
+def inbox_flow(
+    inbox: str,
+    out_root: str,
+    refiner: Literal["slic", "felzenszwalb", "none", "sam", "crf"] = "slic",
+    class_set: Literal["cm6", "cm5", "cm3"] = "cm6",
+    deployment: str = CAMPAIGN_DEPLOYMENT,
+    state_dir: str | None = None,
+    max_attempts: int = 3,
+) -> dict:
+    """Scan an inbox folder and start a campaign flow run for each new or changed campaign.
+
+    Args:
+        inbox: folder field campaigns are copied into (one sub-folder per campaign).
+        out_root: outputs go to OUT_ROOT/<campaign>/<manifest hash[:12]>.
+        refiner: refiner of the started campaign runs.
+        class_set: class set of the started campaign runs.
+        deployment: the campaign deployment, "flow name/deployment name".
+        state_dir: where the ledger is kept (default INBOX/.autoseg-inbox).
+        max_attempts: failed submissions of one campaign version before giving up on it.
+
+    Returns:
+        ``{"submitted": {campaign: flow run id}, "waiting": [...], "invalid": {campaign: error},
+        "known": [...], "gave_up": [...]}``
+    """
+    logger = get_run_logger()
+    inbox_dir = Path(inbox).resolve()
+    state = Path(state_dir).resolve() if state_dir else inbox_dir / lib.STATE_DIR
+    ledger = lib.Ledger.load(state / "ledger.json")
+    decisions = lib.plan(inbox_dir, ledger, validate_campaign, max_attempts=max_attempts)
+    ledger.save()
+    runs: dict[str, str] = {}
+    for d in decisions:
+        if d.action != "submit":
+            continue
+        out = lib.output_folder(Path(out_root).resolve(), d)
+        try:
+            run = run_deployment(
+                deployment,
+                parameters={"campaign": str(d.path.resolve()), "out": str(out), "refiner": refiner,
+                            "class_set": class_set},
+                timeout=0,
+                as_subflow=False,
+                idempotency_key=lib.idempotency_key(d),
+                tags=["inbox"],
+                flow_run_name=f"{d.name}-{d.key[:8]}",
+            )
+        except Exception as exc:  # the API refused: retried on the next scans, a few times
+            lib.record_submit_failure(ledger, d, f"{type(exc).__name__}: {exc}", max_attempts)
+            logger.error("could not start a campaign run for %s: %s", d.name, exc)
+        else:
+            lib.record_submitted(ledger, d, str(run.id))
+            runs[d.name] = str(run.id)
+            logger.info("%s (%s): started flow run %s, outputs in %s", d.name, d.reason, run.id, out)
+        ledger.save()
+    for d in decisions:
+        if d.action == "invalid":
+            logger.warning("invalid campaign %s: %s", d.name, d.reason)
+        elif d.action == "waiting":
+            logger.info("%s not ready: %s", d.name, d.reason)
+    create_markdown_artifact(markdown=report_markdown(str(inbox_dir), decisions, runs), key="autoseg-inbox",
+                             description="autoseg inbox scan")
+    by = lambda a: [d for d in decisions if d.action == a]  # noqa: E731
+    return {
+        "submitted": runs,
+        "waiting": [d.name for d in by("waiting")],
+        "invalid": {d.name: d.reason for d in by("invalid") + by("known-invalid")},
+        "known": [d.name for d in by("known")],
+        "gave_up": [d.name for d in by("gave-up")],
+        "failed_submit": [d.name for d in by("submit") if d.name not in runs],
+    }
