@@ -166,7 +166,7 @@ def weighted_cross_entropy(
 
 def mean_iou(pred: np.ndarray, target: np.ndarray, num_classes: int, *,
              ignore: int = IGNORE) -> float:
-    """mIoU over classes present in prediction or reference (absent classes left out)."""
+    """MIoU over classes present in prediction or reference (absent classes left out)."""
     p = np.asarray(pred).ravel().astype(np.int64)
     t = np.asarray(target).ravel().astype(np.int64)
     ok = (t != ignore) & (p >= 0) & (p < num_classes)

@@ -236,7 +236,9 @@ def onehot_probabilities(
     return probs
 
 
-def map_probabilities(probs: np.ndarray, src_scheme: str, dst_scheme: str = CRF_SCHEME) -> np.ndarray:
+def map_probabilities(
+    probs: np.ndarray, src_scheme: str, dst_scheme: str = CRF_SCHEME
+) -> np.ndarray:
     """Sum the probability bands of ``src_scheme`` into the classes of ``dst_scheme``.
 
     Band ``k`` of ``probs`` is the class with the ``k``-th smallest id of ``src_scheme``. Classes

@@ -108,7 +108,8 @@ def plan_tiles(shape: tuple[int, int], tile: int, halo: int) -> list[Tile]:
     tiles = []
     for i in range(n_r):
         for j in range(n_c):
-            core = Window(i * tile, j * tile, min(tile, rows - i * tile), min(tile, cols - j * tile))
+            core = Window(i * tile, j * tile, min(tile, rows - i * tile),
+                          min(tile, cols - j * tile))
             r0, c0 = max(0, core.row - halo), max(0, core.col - halo)
             r1 = min(rows, core.row + core.height + halo)
             c1 = min(cols, core.col + core.width + halo)

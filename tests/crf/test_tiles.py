@@ -3,7 +3,7 @@ import pytest
 import rasterio
 from affine import Affine
 
-from autoseg.crf.dense import CRFParams, labels_from_marginals, landcover_probabilities, dense_crf
+from autoseg.crf.dense import CRFParams, dense_crf, labels_from_marginals, landcover_probabilities
 from autoseg.crf.tiles import RasterInputs, Window, blend_weights, plan_tiles, refine_raster
 
 CRS = "EPSG:32633"
