@@ -98,44 +98,70 @@ def vote(projected: np.ndarray, segments: Segments, *, unknown: int = UNKNOWN) -
         raise ValueError(
             f"projected labels {projected.shape} and segments {segments.shape} differ in shape"
         )
-    labels = projected.astype(np.int64, copy=False).ravel()
+    labels = projected.ravel()
     voters = labels != unknown
     out = projected.copy().ravel()
     if segments.label_map is not None:
-        seg = segments.label_map.astype(np.int64, copy=False).ravel()
-        covered = seg >= 0
-        if not covered.any():
-            return out.reshape(projected.shape)
-        _, seg_idx = np.unique(seg[covered], return_inverse=True)
-        n_seg = int(seg_idx.max()) + 1
-        full_idx = np.full(seg.shape, -1, dtype=np.int64)
-        full_idx[covered] = seg_idx
-        ok = covered & voters
-        counts = np.bincount(full_idx[ok] * 256 + labels[ok], minlength=n_seg * 256).reshape(
-            n_seg, 256
+        return _vote_partition(labels, voters, out, segments.label_map.ravel()).reshape(
+            projected.shape
         )
-        winner = counts.argmax(axis=1).astype(np.uint8)
-        has_vote = counts.max(axis=1) > 0
-        assign = covered.copy()
-        assign[covered] = has_vote[seg_idx]
-        out[assign] = winner[full_idx[assign]]
-        return out.reshape(projected.shape)
-
     assert segments.masks is not None
-    masks = segments.masks.reshape(segments.masks.shape[0], labels.size)  # N may be 0
-    if masks.shape[0] == 0:
-        return out.reshape(projected.shape)
+    return _vote_masks(labels, voters, out, segments.masks).reshape(projected.shape)
+
+
+def _vote_partition(
+    labels: np.ndarray, voters: np.ndarray, out: np.ndarray, seg: np.ndarray
+) -> np.ndarray:
+    """Per-segment majority by one ``bincount`` over (segment, class) pairs."""
+    seg = seg.astype(np.int64, copy=False)
+    covered = seg >= 0
+    if not covered.any():
+        return out
+    n_seg = int(seg.max()) + 1
+    if n_seg > 4 * covered.sum():  # sparse ids: compact them first
+        _, compact = np.unique(seg[covered], return_inverse=True)
+        seg = np.full(seg.shape, -1, dtype=np.int64)
+        seg[covered] = compact
+        n_seg = int(compact.max()) + 1
+    ok = covered & voters
+    counts = np.bincount(seg[ok] * 256 + labels[ok], minlength=n_seg * 256).reshape(n_seg, 256)
+    winner = counts.argmax(axis=1).astype(np.uint8)
+    has_vote = counts.max(axis=1) > 0
+    assign = covered.copy()
+    assign[covered] = has_vote[seg[covered]]
+    out[assign] = winner[seg[assign]]
+    return out
+
+
+def _vote_masks(
+    labels: np.ndarray, voters: np.ndarray, out: np.ndarray, masks: np.ndarray
+) -> np.ndarray:
+    """Per-mask majority by population counts of packed bit sets, then painting in order."""
+    n = masks.shape[0]
+    if n == 0:
+        return out
+    flat = masks.reshape(n, labels.size)
     classes = np.unique(labels[voters])
     if classes.size == 0:
-        return out.reshape(projected.shape)
-    onehot = np.zeros((labels.size, classes.size), dtype=np.float32)
-    onehot[np.flatnonzero(voters), np.searchsorted(classes, labels[voters])] = 1.0
-    counts = masks.astype(np.float32) @ onehot  # (N, C), exact for counts < 2**24
+        return out
+    packed = _pack(flat)  # (N, words) uint64
+    counts = np.empty((n, classes.size), dtype=np.int64)
+    for j, c in enumerate(classes):  # a loop over classes (<= 255), not pixels
+        counts[:, j] = np.bitwise_count(packed & _pack((labels == c)[None])[0]).sum(axis=1)
     winner = classes[counts.argmax(axis=1)].astype(np.uint8)
     has_vote = counts.max(axis=1) > 0
     for i in np.flatnonzero(has_vote):  # painting order matters: loop over masks, not pixels
-        out[masks[i]] = winner[i]
-    return out.reshape(projected.shape)
+        out[flat[i]] = winner[i]
+    return out
+
+
+def _pack(bits: np.ndarray) -> np.ndarray:
+    """Pack boolean rows into uint64 words (zero padded)."""
+    packed = np.packbits(bits, axis=1)
+    pad = (-packed.shape[1]) % 8
+    if pad:
+        packed = np.pad(packed, ((0, 0), (0, pad)))
+    return packed.view(np.uint64)
 
 
 class NoRefinement:
