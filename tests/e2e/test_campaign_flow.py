@@ -1,0 +1,163 @@
+"""The whole pipeline on generated campaigns, through the real Prefect flow and MLflow."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from autoseg import classes
+from autoseg.campaign import load_campaign
+from autoseg.metrics import ConfusionAccumulator
+from autoseg.outputs import read_label_png
+from autoseg.pipeline import FrameLabeler, LabelSettings, camera_from_config, mesh_spec_from_config
+from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain
+from tasks.labeling import frame_poses_for
+
+pytestmark = pytest.mark.slow
+
+#: Projected CM-6 mIoU the generated campaigns must reach; the test below shows that a wrong
+#: attitude convention (q read as NED->body instead of body->NED) falls far below it.
+PROJECTED_FLOOR = 0.45
+
+
+@pytest.fixture(scope="module")
+def flow_result(prefect_harness, small_campaign, tmp_path_factory, monkeypatch_module):
+    from flows.campaign import campaign_flow
+
+    home = tmp_path_factory.mktemp("home")
+    monkeypatch_module.setenv("AUTOSEG_HOME", str(home))
+    monkeypatch_module.delenv("MLFLOW_TRACKING_URI", raising=False)
+    out = tmp_path_factory.mktemp("out")
+    result = campaign_flow(str(small_campaign), str(out), refiner="slic", class_set="cm6", batch_size=4)
+    return result, out, home
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module():
+    mp = pytest.MonkeyPatch()
+    yield mp
+    mp.undo()
+
+
+def test_outputs_for_every_frame(flow_result, small_campaign):
+    result, out, _ = flow_result
+    camp = load_campaign(small_campaign)
+    cm6 = classes.scheme("cm6")
+    for traj in camp.trajectories:
+        for frame in traj.frames:
+            for sub in ("projected", "labels", "overlays"):
+                assert (out / traj.id / sub / f"{frame.stem}.png").exists()
+            labels = read_label_png(out / traj.id / "labels" / f"{frame.stem}.png")
+            assert labels.shape == (camp.config.camera.height, camp.config.camera.width)
+            assert set(np.unique(labels)) <= set(cm6.ids) | {255}
+        metrics = json.loads((out / traj.id / "metrics.json").read_text())
+        assert metrics["frames"]["done"] == len(traj.frames)
+        assert (out / traj.id / "samples.png").exists() and (out / traj.id / "per_frame_miou.png").exists()
+    for name in ("metrics.json", "run.json", "legend.png", "confusion_projected.png", "confusion_refined.png"):
+        assert (out / name).exists()
+    assert result["frames"]["failed"] == 0
+
+
+def test_metrics_are_consistent_and_above_the_floor(flow_result):
+    result, out, _ = flow_result
+    metrics = json.loads((out / "metrics.json").read_text())
+    for kind in ("projected", "refined"):
+        m = metrics[kind]
+        assert set(m["trajectories"]) == set(result["trajectories"])
+        per_traj = [t["miou"] for t in m["trajectories"].values()]
+        assert m["trajectory_averaged_miou"] == pytest.approx(np.mean(per_traj))
+        # dataset mIoU recomputed from the summed confusion matrix
+        acc = ConfusionAccumulator(6, matrix=np.asarray(m["confusion_matrix"]))
+        assert m["dataset_miou"] == pytest.approx(acc.mean_iou())
+    assert metrics["projected"]["dataset_miou"] > PROJECTED_FLOOR
+    assert metrics["refined"]["dataset_miou"] > PROJECTED_FLOOR
+
+
+def test_mlflow_parent_and_nested_trajectory_runs(flow_result):
+    from mlflow.tracking import MlflowClient
+
+    result, _, home = flow_result
+    client = MlflowClient(tracking_uri=f"sqlite:///{home / 'mlflow.db'}")
+    parent = client.get_run(result["mlflow_run_id"])
+    assert parent.info.status == "FINISHED"
+    assert parent.data.metrics["refined_mIoU_cm6"] == pytest.approx(result["refined"]["dataset_miou"])
+    assert parent.data.params["run.refiner"] == "slic" and "camera.fx" in parent.data.params
+    children = client.search_runs(
+        [parent.info.experiment_id], filter_string=f"tags.mlflow.parentRunId = '{parent.info.run_id}'"
+    )
+    assert sorted(c.info.run_name for c in children) == sorted(result["trajectories"])
+    for child in children:
+        assert "projected_mIoU_cm6" in child.data.metrics and "refined_mIoU_cm6" in child.data.metrics
+    artifacts = {a.path for a in client.list_artifacts(parent.info.run_id)}
+    assert {"metrics.json", "legend.png", "confusion_refined.png"} <= artifacts
+
+
+def test_rerun_reuses_finished_frames(flow_result, small_campaign):
+    from flows.campaign import campaign_flow
+
+    result, out, _ = flow_result
+    record = next((out).glob("*/frames/*.json"))
+    before = record.stat().st_mtime_ns
+    again = campaign_flow(str(small_campaign), str(out), refiner="slic", class_set="cm6", track=False)
+    assert record.stat().st_mtime_ns == before
+    assert again["refined"]["dataset_miou"] == pytest.approx(result["refined"]["dataset_miou"])
+
+
+def test_wrong_attitude_convention_cannot_reach_the_floor(small_campaign, tmp_path):
+    """Reading q as NED->body (its conjugate) must ruin the projection: the floor means something."""
+    camp = load_campaign(small_campaign)
+    folder = prepare_terrain(camp, tmp_path / "cache")
+    terrain, meta = load_prepared_terrain(folder)
+    camera, mount = camera_from_config(camp.config)
+    lut = camp.config.labels.lookup_table("cm6")
+    scores = {}
+    with FrameLabeler(terrain, camera, mount, campaign_map_frame(camp), landcover_scheme=meta["landcover_scheme"],
+                      settings=LabelSettings(refiner="none"), mesh_spec=mesh_spec_from_config(camp.config)) as lab:
+        for name, conj in (("right", False), ("wrong", True)):
+            acc = ConfusionAccumulator(6)
+            for traj in camp.trajectories:
+                poses = frame_poses_for(camp, traj, traj.frames, terrain)
+                for frame, pose in zip(traj.frames, poses, strict=True):
+                    if conj:
+                        pose = type(pose)(pose.lat, pose.lon, pose.height, pose.q_ned_body * [1, -1, -1, -1])
+                    projected, _ = lab.project(pose)
+                    acc.update(projected, lut[read_label_png(frame.label_path)])
+            scores[name] = acc.mean_iou()
+    assert scores["right"] > PROJECTED_FLOOR
+    assert scores["wrong"] < PROJECTED_FLOOR - 0.1
+
+
+def test_cli_run_reports_and_survives_a_bad_frame(prefect_harness, tiny_campaign, tmp_path, monkeypatch):
+    from autoseg.cli import app
+
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    campaign = tmp_path / "campaign"
+    shutil.copytree(tiny_campaign, campaign)
+    traj = load_campaign(campaign).trajectories[0]
+    traj.frames[1].path.write_bytes(b"this is not a PNG")
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["run", str(campaign), "--out", str(out), "--refiner", "felzenszwalb",
+                                   "--class-set", "cm3", "--no-mlflow"])
+    assert res.exit_code == 0, res.output
+    assert "1 failed" in res.output and "refined mIoU (cm3)" in res.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["frames"]["failed"] == 1 and metrics["frames"]["done"] == len(traj.frames) - 1
+    reason = metrics["failures"][traj.id][0]["reason"]
+    assert traj.frames[1].stem in reason and str(traj.frames[1].path) in reason
+    assert set(np.unique(read_label_png(out / traj.id / "labels" / f"{traj.frames[0].stem}.png"))) <= {0, 1, 2, 255}
+
+
+def test_cli_rejects_an_invalid_campaign(tiny_campaign, tmp_path):
+    from autoseg.cli import app
+
+    campaign = tmp_path / "campaign"
+    shutil.copytree(tiny_campaign, campaign)
+    text = (campaign / "campaign.yaml").read_text().replace("fx:", "focal:")
+    (campaign / "campaign.yaml").write_text(text)
+    res = CliRunner().invoke(app, ["run", str(campaign), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert "camera.fx: required key `fx` is missing" in res.output
