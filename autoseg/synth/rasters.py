@@ -122,7 +122,7 @@ def dynamic_world(
     xs = (t.c + 10.0 * (np.arange(cols) + 0.5))[None, :]
     ys = (t.f - 10.0 * (np.arange(rows) + 0.5))[:, None]
     logits = np.log(0.75 * frac + 0.25 * smooth + 0.03)
-    confusion = {2: 0.55, 4: 0.55, 5: 0.55, 1: 0.25, 3: 0.3, 6: 0.2, 7: 0.35}
+    confusion = {2: 0.9, 4: 0.9, 5: 0.9, 1: 0.35, 3: 0.3, 6: 0.25, 7: 0.45}
     for k, amp in confusion.items():
         logits[k] += amp * fbm(xs, ys, 300.0, seed * 17 + k, octaves=3)
     logits[3] -= 0.8  # flooded vegetation is rarely called

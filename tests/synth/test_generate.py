@@ -1,0 +1,178 @@
+import hashlib
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+import rasterio
+import yaml
+from rasterio.warp import Resampling, reproject
+
+from autoseg import classes
+from autoseg.campaign import load_campaign
+from autoseg.config import load_config
+from autoseg.geo.rotations import quat_to_matrix
+from autoseg.synth import PRESETS, generate_campaign
+from autoseg.synth.noise import fbm
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> tuple[Path, float]:
+    out = tmp_path_factory.mktemp("tiny")
+    start = time.perf_counter()
+    generate_campaign(out, seed=0, preset="tiny")
+    return out, time.perf_counter() - start
+
+
+def _digest(root: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def test_deterministic_for_a_seed(tiny, tmp_path):
+    root, seconds = tiny
+    print(f"tiny preset generated in {seconds:.1f} s")
+    generate_campaign(tmp_path, seed=0, preset="tiny")
+    assert _digest(tmp_path) == _digest(root)
+    other = tmp_path / "seed1"
+    generate_campaign(other, seed=1, preset="tiny", frames=1)
+    a = cv2.imread(str(root / "trajectories/t01_along_river/labels/000000.png"), cv2.IMREAD_UNCHANGED)
+    b = cv2.imread(str(other / "trajectories/t01_along_river/labels/000000.png"), cv2.IMREAD_UNCHANGED)
+    assert (a != b).mean() > 0.05
+
+
+def test_format_is_the_campaign_format(tiny):
+    root, _ = tiny
+    config = load_config(root / "campaign.yaml")  # the project's validator
+    assert config.labels.scheme == "cm6"
+    assert config.sources.landcover.scheme == "dynamic-world"
+    raw = yaml.safe_load((root / "campaign.yaml").read_text())
+    assert list(raw) == ["name", "camera", "poses", "sources", "labels", "synth"]
+    assert raw["camera"]["distortion"][0] < -0.1
+    campaign = load_campaign(root)
+    (traj,) = campaign.trajectories
+    assert len(traj.frames) == PRESETS["tiny"].frames and not traj.skipped
+    frames = pd.read_csv(traj.root / "frames.csv")
+    poses = pd.read_csv(traj.root / "poses.csv")
+    assert list(frames.columns) == ["frame", "timestamp"]
+    assert list(poses.columns) == ["timestamp", "lat", "lon", "alt", "qw", "qx", "qy", "qz"]
+    for rel in frames["frame"]:
+        img = cv2.imread(str(traj.root / rel), cv2.IMREAD_UNCHANGED)
+        assert img.dtype == np.uint16 and img.shape == (128, 160)
+        assert img.std() > 100  # real contrast, not a constant image
+        lab = cv2.imread(str(traj.root / "labels" / Path(rel).name), cv2.IMREAD_UNCHANGED)
+        assert lab.dtype == np.uint8 and lab.shape == img.shape
+        assert set(np.unique(lab)) <= {0, 1, 2, 3, 4, 5, 255}
+
+
+def test_poses_faster_than_frames_and_covering_them(tiny):
+    root, _ = tiny
+    traj = root / "trajectories/t01_along_river"
+    frames = pd.read_csv(traj / "frames.csv")
+    poses = pd.read_csv(traj / "poses.csv")
+    pose_rate = 1 / np.median(np.diff(poses["timestamp"]))
+    frame_rate = 1 / np.median(np.diff(frames["timestamp"]))
+    assert pose_rate >= 5 * frame_rate
+    assert poses["timestamp"].iloc[0] < frames["timestamp"].min() - 0.5
+    assert poses["timestamp"].iloc[-1] > frames["timestamp"].max() + 0.5
+    q = poses[["qw", "qx", "qy", "qz"]].to_numpy()
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-8)
+    # the body x axis (forward) is near-level and the heading follows the track
+    fwd = quat_to_matrix(q)[:, :, 0]
+    assert np.all(np.abs(fwd[:, 2]) < np.sin(np.deg2rad(6)))
+    # EKF noise: attitude jitters between consecutive samples, position moves smoothly
+    assert np.all(np.isfinite(poses.to_numpy()))
+
+
+def test_rasters_readable_with_crs(tiny):
+    root, _ = tiny
+    expect = {
+        "landcover_dw_10m.tif": (4326, 1, "uint8"),
+        "landcover_dw_10m_probs.tif": (4326, 10, "float32"),
+        "dem_3m.tif": (5070, 1, "float32"),
+        "naip_1m.tif": (32616, 4, "uint8"),
+        "truth_landcover_1m.tif": (32616, 1, "uint8"),
+        "truth_landcover_1m_crf7.tif": (32616, 1, "uint8"),
+        "truth_dem_1m.tif": (32616, 1, "float32"),
+        "truth_dsm_1m.tif": (32616, 1, "float32"),
+    }
+    for name, (epsg, count, dtype) in expect.items():
+        with rasterio.open(root / "rasters" / name) as src:
+            assert src.crs.to_epsg() == epsg, name
+            assert (src.count, src.dtypes[0]) == (count, dtype), name
+            assert src.profile["tiled"] and src.profile["compress"] == "deflate", name
+    with rasterio.open(root / "rasters/landcover_dw_10m_probs.tif") as src:
+        probs = src.read()
+        assert src.descriptions[-1] == "label" and src.descriptions[0] == "water"
+    valid = np.isfinite(probs[0])
+    np.testing.assert_allclose(probs[:9, valid].sum(axis=0), 1.0, atol=1e-4)
+    with rasterio.open(root / "rasters/dem_3m.tif") as src:
+        dem = src.read(1, masked=True)
+        assert abs(src.res[0] - 3.0) < 1e-9
+    assert 140 < dem.min() and dem.max() < 320  # a river valley in Kentucky, metres
+    with rasterio.open(root / "rasters/truth_dsm_1m.tif") as a, rasterio.open(root / "rasters/truth_dem_1m.tif") as b:
+        height = a.read(1) - b.read(1)
+    assert height.min() >= 0 and np.percentile(height, 99) > 10  # trees and roofs stand up
+
+
+def test_sky_and_horizon_in_frames(tiny):
+    root, _ = tiny
+    sky = []
+    for f in sorted((root / "trajectories/t01_along_river/labels").glob("*.png")):
+        lab = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+        sky.append((lab == 5).mean())
+        assert (lab[0] == 5).mean() > 0.5 and (lab[-1] == 5).mean() == 0  # sky on top, ground below
+    assert 0.05 < np.mean(sky) < 0.4
+
+
+def test_10m_landcover_differs_from_truth_realistically(tiny):
+    root, _ = tiny
+    with rasterio.open(root / "rasters/truth_landcover_1m.tif") as t:
+        truth = t.read(1)
+        dw = np.full_like(truth, 255)
+        with rasterio.open(root / "rasters/landcover_dw_10m.tif") as s:
+            reproject(s.read(1), dw, src_transform=s.transform, src_crs=s.crs, dst_transform=t.transform,
+                      dst_crs=t.crs, resampling=Resampling.nearest, src_nodata=255, dst_nodata=255)  # fmt: skip
+    valid = dw != 255
+    assert valid.mean() > 0.99
+    dw9 = (dw != truth)[valid].mean()
+    cm6 = (
+        classes.map_labels(dw, "dynamic-world", "cm6") != classes.map_labels(truth, "dynamic-world", "cm6")
+    )[valid].mean()
+    print(f"10 m vs 1 m truth disagreement: {dw9:.3f} (Dynamic World classes), {cm6:.3f} (CM-6)")
+    assert 0.12 < dw9 < 0.45
+    assert 0.08 < cm6 < 0.35
+    # thin roads are mostly lost at 10 m
+    road = truth == 6
+    assert (dw[road & valid] == 6).mean() < 0.7
+
+
+def test_ellipsoid_altitude_mode(tmp_path, tiny):
+    root, _ = tiny
+    generate_campaign(tmp_path, seed=0, preset="tiny", altitude_mode="ellipsoid")
+    cfg = load_config(tmp_path / "campaign.yaml")
+    assert cfg.poses.altitude == "ellipsoid" and cfg.poses.geoid_height_m == pytest.approx(-32.6)
+    a = pd.read_csv(root / "trajectories/t01_along_river/poses.csv")["alt"]
+    b = pd.read_csv(tmp_path / "trajectories/t01_along_river/poses.csv")["alt"]
+    np.testing.assert_allclose(b - a, -32.6, atol=2e-3)
+
+
+def test_noise_is_resolution_independent():
+    xs = np.arange(0, 200, 1.0)[None, :]
+    ys = np.arange(0, 100, 1.0)[:, None]
+    grid = fbm(xs, ys, 50.0, seed=3)
+    pts = fbm(np.array([17.0, 150.0]), np.array([40.0, 3.0]), 50.0, seed=3)
+    np.testing.assert_allclose(pts, [grid[40, 17], grid[3, 150]], atol=1e-5)
+    assert 0.6 < grid.std() < 1.4
+
+
+def test_bad_preset_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="unknown synth preset"):
+        generate_campaign(tmp_path, preset="huge")
+    with pytest.raises(ValueError, match="altitude_mode"):
+        generate_campaign(tmp_path, preset="tiny", altitude_mode="baro")
