@@ -137,8 +137,9 @@ def cuda_bench(args) -> None:
             run()
             results[prec] = box["seg"]
         for prec in ("bf16", "fp16"):
+            agree = agreement(results["fp32"], results[prec])
             print(f"mask agreement fp32 vs {prec} encoder (keep-all, "
-                  f"{results['fp32'].count} masks): {agreement(results['fp32'], results[prec]):.3f}")
+                  f"{results['fp32'].count} masks): {agree:.3f}")
         for thresholds, extra in (("SAM defaults", {}), ("keep-all", KEEP_ALL)):
             for ppb in (64, 256, 1024):
                 for dprec in ("fp32", "bf16"):
@@ -147,7 +148,8 @@ def cuda_bench(args) -> None:
                     run, box = decode(gen, frames[0])
                     s = timed(run, "cuda", args.repeat)
                     print(f"decoding 32x32 points, {thresholds:12s} points_per_batch {ppb:4d} "
-                          f"decoder {dprec}: {s * 1e3:7.1f} ms per frame ({box['seg'].count} masks)")
+                          f"decoder {dprec}: {s * 1e3:7.1f} ms per frame "
+                          f"({box['seg'].count} masks)")
         gen = SamGenerator(ck, model_type=args.model, device="cuda", batch_size=4)
         s = timed(lambda: gen.generate_batch(frames), "cuda", 1) / len(frames)
         print(f"end to end (defaults: bf16 encoder batch 4, fp32 decoder, 256 per batch): "

@@ -1,11 +1,12 @@
 """Prefect task: Segment Anything masks for batches of frames, written to the mask cache.
 
 The masks are computed apart from projection and vote: this task reads the raw frames,
-preprocesses them (:func:`autoseg.thermal.preprocess`), runs :class:`autoseg.refine.sam.SamGenerator`
-on them in encoder batches and leaves one ``.npz`` per frame in the mask cache; it returns the
-paths. The labelling step then builds the same generator (same options, same ``cache_dir``), whose
-``generate`` reads those files instead of running SAM, so the vote can run on CPU workers and a
-change of land cover source or class set never reruns SAM.
+preprocesses them (:func:`autoseg.thermal.preprocess`), runs
+:class:`autoseg.refine.sam.SamGenerator` on them in encoder batches and leaves one ``.npz`` per
+frame in the mask cache; it returns the paths. The labelling step then builds the same
+generator (same options, same ``cache_dir``), whose ``generate`` reads those files instead of
+running SAM, so the vote can run on CPU workers and a change of land cover source or class set
+never reruns SAM.
 
 Placement on a GPU:
 

@@ -41,7 +41,7 @@ import logging
 import os
 import threading
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -131,7 +131,8 @@ class SamArchitecture:
             )
         kw = dict(values)
         if "encoder_global_attn_indexes" in kw:
-            kw["encoder_global_attn_indexes"] = tuple(int(i) for i in kw["encoder_global_attn_indexes"])
+            idx = kw["encoder_global_attn_indexes"]
+            kw["encoder_global_attn_indexes"] = tuple(int(i) for i in idx)
         return cls(**kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -171,7 +172,9 @@ def build_sam_model(architecture: SamArchitecture) -> Sam:
 
     a = architecture
     if a.image_size % a.patch_size:
-        raise ValueError(f"image_size {a.image_size} is not a multiple of patch_size {a.patch_size}")
+        raise ValueError(
+            f"image_size {a.image_size} is not a multiple of patch_size {a.patch_size}"
+        )
     emb = a.image_size // a.patch_size
     sam = Sam(
         image_encoder=ImageEncoderViT(

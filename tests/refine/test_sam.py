@@ -164,7 +164,7 @@ def test_checkpoint_from_environment(tiny_ckpt, monkeypatch, tmp_path):
 
 
 def test_wrong_model_type_is_named(tiny_ckpt, tmp_path):
-    with pytest.raises(SamCheckpointError, match="model_type='vit_b' was stated.*64 wide, 2 blocks"):
+    with pytest.raises(SamCheckpointError, match="'vit_b' was stated.*64 wide, 2 blocks"):
         SamGenerator(tiny_ckpt, model_type="vit_b")
     with pytest.raises(SamCheckpointError, match="none of SAM's sizes"):
         SamGenerator(tiny_ckpt)  # inferred: not an official size
@@ -180,7 +180,7 @@ def test_wrong_model_type_is_named(tiny_ckpt, tmp_path):
 
 def test_custom_architecture_mismatch(tiny_ckpt):
     other = TINY_SAM.to_dict() | {"decoder_mlp_dim": 128}
-    with pytest.raises(SamCheckpointError, match="does not fit the custom architecture.*size mismatch"):
+    with pytest.raises(SamCheckpointError, match="not fit the custom architecture.*size mismatch"):
         SamGenerator(tiny_ckpt, architecture=other)
     with pytest.raises(ValueError, match="unknown SAM architecture keys"):
         SamGenerator(tiny_ckpt, architecture={"width": 3})
