@@ -47,15 +47,18 @@ schemes:
       95: {name: mangroves, color: "#00cf75"}
       100: {name: moss_and_lichen, color: "#fae6a0"}
   chesapeake-7:
-    description: Chesapeake Conservancy land cover, 7 classes (Planetary Computer chesapeake-lc-7, 1 m)
+    description: >-
+      Chesapeake Conservancy land cover, 7 classes (Planetary Computer chesapeake-lc-7, 1 m).
+      Pixel value 0 is the product's nodata (autoseg reads it as 255); 7 is the Aberdeen Proving
+      Ground, a military area the product leaves unclassified (mapped to ignore).
     classes:
-      1: {name: water, color: "#0000ff"}
-      2: {name: tree_canopy_forest, color: "#008000"}
-      3: {name: low_vegetation_field, color: "#80ff80"}
-      4: {name: barren_land, color: "#806060"}
-      5: {name: impervious_other, color: "#c0c0c0"}
-      6: {name: impervious_road, color: "#404040"}
-      7: {name: no_data, color: "#000000"}
+      1: {name: water, color: "#00c5ff"}
+      2: {name: tree_canopy_and_shrubs, color: "#267300"}
+      3: {name: low_vegetation, color: "#a3ff73"}
+      4: {name: barren, color: "#ffaa00"}
+      5: {name: impervious_surfaces, color: "#9c9c9c"}
+      6: {name: impervious_roads, color: "#000000"}
+      7: {name: aberdeen_proving_ground, color: "#ff0000"}
   cm6:
     description: CM-6 evaluation class set (paper, Sec. V)
     classes:
@@ -104,8 +107,9 @@ mappings:
                         cropland: low_vegetation, built_up: built, bare_sparse_vegetation: ground, snow_and_ice: ground,
                         permanent_water: water, herbaceous_wetland: low_vegetation, mangroves: trees,
                         moss_and_lichen: low_vegetation}
-  chesapeake-7->cm6: {water: water, tree_canopy_forest: trees, low_vegetation_field: low_vegetation,
-                      barren_land: ground, impervious_other: built, impervious_road: built, no_data: ignore}
+  chesapeake-7->cm6: {water: water, tree_canopy_and_shrubs: trees, low_vegetation: low_vegetation,
+                      barren: ground, impervious_surfaces: built, impervious_roads: built,
+                      aberdeen_proving_ground: ignore}
   # coarsening of the evaluation sets
   cm6->cm5: {water: water, trees: vegetation, low_vegetation: vegetation, built: built, ground: ground, sky: sky}
   cm6->cm3: {water: water, trees: land, low_vegetation: land, built: land, ground: land, sky: sky}
@@ -119,7 +123,8 @@ mappings:
                          cropland: low_vegetation, built_up: built, bare_sparse_vegetation: bare, snow_and_ice: bare,
                          permanent_water: water, herbaceous_wetland: wetland, mangroves: wetland,
                          moss_and_lichen: low_vegetation}
-  chesapeake-7->crf7: {water: water, tree_canopy_forest: trees, low_vegetation_field: low_vegetation,
-                       barren_land: bare, impervious_other: built, impervious_road: built, no_data: ignore}
+  chesapeake-7->crf7: {water: water, tree_canopy_and_shrubs: trees, low_vegetation: low_vegetation,
+                       barren: bare, impervious_surfaces: built, impervious_roads: built,
+                       aberdeen_proving_ground: ignore}
   crf7->cm6: {water: water, trees: trees, low_vegetation: low_vegetation, shrub: low_vegetation,
               wetland: low_vegetation, built: built, bare: ground}
