@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from mlflow.entities import Metric, Param, RunTag
+from mlflow.entities import Metric, Param
 from mlflow.tracking import MlflowClient
 
 from tasks import runtime
@@ -89,7 +89,7 @@ def start_run(
     all_tags["mlflow.runName"] = run_name
     if parent_run_id:
         all_tags["mlflow.parentRunId"] = parent_run_id
-    run = c.create_run(experiment_id(experiment), tags=[RunTag(k, v) for k, v in all_tags.items()])
+    run = c.create_run(experiment_id(experiment), tags=all_tags)
     if params:
         _log(run.info.run_id, params=params)
     return run.info.run_id
