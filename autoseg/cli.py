@@ -165,6 +165,43 @@ def demo(
         batch_size=8, workers=2, mlflow=True, verbose=False)
 
 
+@app.command()
+def serve(
+    home: Annotated[Path, typer.Option(help="state folder (databases, artifacts, logs, inbox, outputs)")] = Path(".autoseg"),
+    host: Annotated[str, typer.Option(help="interface the servers bind")] = "127.0.0.1",
+    prefect_port: Annotated[int, typer.Option(help="Prefect server port (UI + API)")] = 4200,
+    mlflow_port: Annotated[int, typer.Option(help="MLflow server port")] = 5000,
+    inbox: Annotated[Path | None, typer.Option(help="folder the inbox flow scans (default HOME/inbox)")] = None,
+    outputs: Annotated[Path | None, typer.Option(help="outputs of inbox runs (default HOME/outputs)")] = None,
+    inbox_cron: Annotated[str, typer.Option(help="the inbox flow's cron schedule (UTC)")] = "*/2 * * * *",
+    worker: Annotated[bool, typer.Option(help="start a process worker")] = True,
+) -> None:
+    """Start the Prefect server + worker + deployments and the MLflow server; Ctrl-C stops all."""
+    from autoseg.serve import StackConfig, StackError
+    from autoseg.serve import serve as run_stack
+
+    config = StackConfig(home=home, host=host, prefect_port=prefect_port, mlflow_port=mlflow_port, inbox=inbox,
+                         outputs=outputs, inbox_cron=inbox_cron, worker=worker)
+    try:
+        run_stack(config, echo=typer.echo)
+    except StackError as exc:
+        _fail(str(exc))
+
+
+@app.command()
+def report(
+    out: Annotated[Path, typer.Argument(help="output folder of a campaign run (holds metrics.json)")],
+) -> None:
+    """Write OUT/report.html (per-trajectory mIoU table, plots, samples, configuration)."""
+    from autoseg.report import write_report
+
+    try:
+        path = write_report(out)
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    typer.echo(f"report written to {path} (open it in a browser; no server needed)")
+
+
 def main() -> None:
     """Entry point of the ``autoseg`` console script."""
     app()

@@ -1,0 +1,295 @@
+"""``autoseg serve``: the operations stack on one machine, as supervised child processes.
+
+Started in this order, each waited for before the next:
+
+1. the Prefect server (UI + REST API; SQLite database under ``PREFECT_HOME``);
+2. the MLflow tracking server (SQLite backend ``HOME/mlflow.db``, artifacts proxied into
+   ``HOME/mlartifacts``);
+3. the deployments of ``deployments/prefect.yaml`` (``deployments/deploy.py``: the process work
+   pool, the campaign deployment, the scheduled inbox deployment);
+4. a process worker for the pool (flow runs log to the MLflow server).
+
+Every child runs in its own process group, with its output in ``HOME/logs/<name>.log``; stopping
+(Ctrl-C, SIGTERM, or leaving the :class:`Stack` context) sends SIGINT to the worker's group
+(Prefect workers ignore SIGTERM) and SIGTERM to the servers' groups, escalating to SIGKILL, so
+no process outlives the stack. This module only starts programs; it imports neither Prefect nor
+MLflow.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEPLOY_SCRIPT = ROOT / "deployments" / "deploy.py"
+
+
+@dataclass
+class StackConfig:
+    """What :class:`Stack` starts.
+
+    Attributes:
+        home: state folder: MLflow database and artifacts, Prefect home, logs, inbox, outputs.
+        host: interface every server binds (127.0.0.1: this machine only).
+        prefect_port: Prefect server port (UI and ``/api``).
+        mlflow_port: MLflow server port.
+        pool: the work pool (as in prefect.yaml's ``AUTOSEG_POOL``).
+        inbox: folder the scheduled inbox flow scans (default ``HOME/inbox``).
+        outputs: where inbox-started campaign runs write (default ``HOME/outputs``).
+        inbox_cron: the inbox flow's schedule.
+        worker: start a worker.
+        deploy: apply the deployments.
+        env: extra environment for every child (e.g. ``PREFECT_WORKER_QUERY_SECONDS``).
+        startup_timeout_s: how long a server may take to answer its health check.
+    """
+
+    home: Path = field(default_factory=lambda: Path(os.environ.get("AUTOSEG_HOME", ".autoseg")))
+    host: str = "127.0.0.1"
+    prefect_port: int = 4200
+    mlflow_port: int = 5000
+    pool: str = "autoseg"
+    inbox: Path | None = None
+    outputs: Path | None = None
+    inbox_cron: str = "*/2 * * * *"
+    worker: bool = True
+    deploy: bool = True
+    env: dict[str, str] = field(default_factory=dict)
+    startup_timeout_s: float = 120.0
+
+    @property
+    def prefect_url(self) -> str:
+        """The Prefect UI."""
+        return f"http://{self.host}:{self.prefect_port}"
+
+    @property
+    def prefect_api_url(self) -> str:
+        """The Prefect REST API (``PREFECT_API_URL``)."""
+        return f"{self.prefect_url}/api"
+
+    @property
+    def mlflow_url(self) -> str:
+        """The MLflow UI and tracking URI."""
+        return f"http://{self.host}:{self.mlflow_port}"
+
+
+def port_free(host: str, port: int) -> bool:
+    """Whether nothing listens on ``host:port``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.settimeout(0.5)
+        return s.connect_ex((host, port)) != 0
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A port the OS says is free now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def _bin(name: str) -> str:
+    """A console script of this interpreter's environment (``.venv/bin/prefect``)."""
+    candidate = Path(sys.executable).parent / name
+    return str(candidate) if candidate.exists() else name
+
+
+class StackError(RuntimeError):
+    """A part of the stack did not start; the message names the log to read."""
+
+
+class Stack:
+    """The running stack; use as a context manager (stops everything on exit)."""
+
+    def __init__(self, config: StackConfig) -> None:
+        self.config = config
+        self.home = Path(config.home).resolve()
+        self.logs = self.home / "logs"
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._handles: list = []
+
+    # -- environment -----------------------------------------------------------------------
+    def environment(self) -> dict[str, str]:
+        """The environment every child gets."""
+        c = self.config
+        env = dict(os.environ)
+        env.setdefault("PREFECT_HOME", str(self.home / "prefect"))
+        env.update({
+            "AUTOSEG_HOME": str(self.home),
+            "AUTOSEG_ROOT": str(ROOT),
+            "AUTOSEG_POOL": c.pool,
+            "AUTOSEG_INBOX": str(Path(c.inbox or self.home / "inbox").resolve()),
+            "AUTOSEG_OUTPUTS": str(Path(c.outputs or self.home / "outputs").resolve()),
+            "AUTOSEG_INBOX_CRON": c.inbox_cron,
+            "PREFECT_API_URL": c.prefect_api_url,
+            "PREFECT_UI_API_URL": c.prefect_api_url,
+            "PREFECT_SERVER_API_HOST": c.host,
+            "PREFECT_SERVER_API_PORT": str(c.prefect_port),
+            "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+            "MLFLOW_TRACKING_URI": c.mlflow_url,
+            "MLFLOW_DISABLE_TELEMETRY": "true",
+            "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false",
+            "PYOPENGL_PLATFORM": env.get("PYOPENGL_PLATFORM", "egl"),
+            "PYTHONUNBUFFERED": "1",
+        })
+        env.update(c.env)
+        return env
+
+    # -- processes -------------------------------------------------------------------------
+    def _spawn(self, name: str, argv: list[str], env: dict[str, str]) -> subprocess.Popen:
+        self.logs.mkdir(parents=True, exist_ok=True)
+        log = open(self.logs / f"{name}.log", "ab")  # noqa: SIM115 (closed in stop)
+        self._handles.append(log)
+        proc = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+        self.procs[name] = proc
+        return proc
+
+    def _wait_http(self, name: str, url: str) -> None:
+        deadline = time.monotonic() + self.config.startup_timeout_s
+        proc = self.procs[name]
+        while time.monotonic() < deadline:
+            if proc.poll() is not None:
+                raise StackError(f"{name} exited with {proc.returncode} while starting; see "
+                                 f"{self.logs / (name + '.log')}")
+            try:
+                with urllib.request.urlopen(url, timeout=2) as r:  # noqa: S310 (local URL)
+                    if r.status == 200:
+                        return
+            except (urllib.error.URLError, OSError):
+                pass
+            time.sleep(0.5)
+        raise StackError(f"{name} did not answer {url} within {self.config.startup_timeout_s:.0f} s; "
+                         f"see {self.logs / (name + '.log')}")
+
+    def start(self) -> Stack:
+        """Start everything (see the module docstring); raises :class:`StackError`."""
+        c = self.config
+        for port, what in ((c.prefect_port, "Prefect"), (c.mlflow_port, "MLflow")):
+            if not port_free(c.host, port):
+                raise StackError(f"port {c.host}:{port} for the {what} server is in use; stop what "
+                                 f"listens there or choose another port (autoseg serve --help)")
+        env = self.environment()
+        (self.home / "mlartifacts").mkdir(parents=True, exist_ok=True)
+        Path(env["AUTOSEG_INBOX"]).mkdir(parents=True, exist_ok=True)
+        Path(env["AUTOSEG_OUTPUTS"]).mkdir(parents=True, exist_ok=True)
+        try:
+            self._spawn("prefect-server", [_bin("prefect"), "server", "start", "--host", c.host,
+                                           "--port", str(c.prefect_port)], env)
+            self._spawn("mlflow-server", [
+                _bin("mlflow"), "server", "--host", c.host, "--port", str(c.mlflow_port), "--workers", "1",
+                "--backend-store-uri", f"sqlite:///{self.home / 'mlflow.db'}",
+                "--artifacts-destination", (self.home / "mlartifacts").as_uri(),
+            ], env)
+            self._wait_http("prefect-server", f"{c.prefect_api_url}/health")
+            self._wait_http("mlflow-server", f"{c.mlflow_url}/health")
+            if c.deploy:
+                done = subprocess.run([sys.executable, str(DEPLOY_SCRIPT)], env=env, cwd=ROOT,
+                                      capture_output=True, text=True, timeout=300)
+                (self.logs / "deploy.log").write_text(done.stdout + done.stderr)
+                if done.returncode != 0:
+                    raise StackError(f"deploying failed ({done.returncode}):\n{done.stderr[-3000:]}")
+            if c.worker:
+                self._spawn("worker", [_bin("prefect"), "worker", "start", "--pool", c.pool, "--type",
+                                       "process", "--name", f"autoseg-{socket.gethostname()}"], env)
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def stop(self, timeout_s: float = 20.0) -> None:
+        """Stop every child (worker first) and wait for it; nothing is left running."""
+        order = [n for n in ("worker", "mlflow-server", "prefect-server") if n in self.procs]
+        order += [n for n in self.procs if n not in order]
+        for name in order:
+            proc = self.procs[name]
+            first = signal.SIGINT if name == "worker" else signal.SIGTERM
+            _stop_group(proc, first, timeout_s)
+        self.procs.clear()
+        for h in self._handles:
+            h.close()
+        self._handles.clear()
+
+    def alive(self) -> dict[str, int | None]:
+        """Each child's exit code (None while it runs)."""
+        return {n: p.poll() for n, p in self.procs.items()}
+
+    def urls(self) -> dict[str, str]:
+        """Where to look."""
+        c = self.config
+        return {"Prefect UI": c.prefect_url, "Prefect API": c.prefect_api_url, "MLflow UI": c.mlflow_url}
+
+    def __enter__(self) -> Stack:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _stop_group(proc: subprocess.Popen, first: int, timeout_s: float) -> None:
+    """Signal a child's process group, then again, then SIGKILL; reap the child."""
+    steps = [first, first, signal.SIGKILL] if first == signal.SIGINT else [first, signal.SIGKILL]
+    for i, sig in enumerate(steps):
+        _signal_group(proc, sig)
+        deadline = time.monotonic() + (timeout_s if i == 0 else 5.0)
+        while time.monotonic() < deadline:
+            if proc.poll() is not None and not _group_alive(proc.pid):
+                return
+            time.sleep(0.2)
+    proc.wait(timeout=5)
+
+
+def serve(config: StackConfig, echo=print) -> None:  # noqa: ANN001 (a print-like callable)
+    """Start the stack, print its URLs, run until Ctrl-C / SIGTERM or a child dies, stop it."""
+    stop = threading.Event()
+
+    def handler(signum, frame):  # noqa: ANN001, ARG001
+        stop.set()
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    stack = Stack(config)
+    try:
+        echo(f"starting the autoseg stack in {stack.home} (logs: {stack.logs}) ...")
+        stack.start()
+        env = stack.environment()
+        for name, url in stack.urls().items():
+            echo(f"{name + ':':<13} {url}")
+        echo(f"{'inbox:':<13} {env['AUTOSEG_INBOX']}  (scanned on '{config.inbox_cron}', UTC)")
+        echo(f"{'outputs:':<13} {env['AUTOSEG_OUTPUTS']}")
+        echo("Press Ctrl-C to stop.")
+        while not stop.wait(1.0):
+            dead = {n: rc for n, rc in stack.alive().items() if rc is not None}
+            if dead:
+                echo(f"stopping: {', '.join(f'{n} exited with {rc}' for n, rc in dead.items())}; see {stack.logs}")
+                break
+    finally:
+        echo("stopping ...")
+        stack.stop()
+        for s, h in previous.items():
+            signal.signal(s, h)
+        echo("stopped.")

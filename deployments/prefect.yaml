@@ -1,0 +1,56 @@
+# autoseg deployments: the campaign flow (run from the Prefect UI / REST API, or by the inbox)
+# and the scheduled inbox flow. Apply with either
+#   .venv/bin/python deployments/deploy.py            (creates the work pool too; what `autoseg serve` does)
+#   prefect --no-prompt deploy --all --prefect-file deployments/prefect.yaml   (from the repository root)
+# `{{ $VAR }}` is read from the environment when deploying; deployments/deploy.py supplies defaults
+# (AUTOSEG_ROOT = the repository, AUTOSEG_INBOX = $AUTOSEG_HOME/inbox, AUTOSEG_OUTPUTS =
+# $AUTOSEG_HOME/outputs, AUTOSEG_POOL = autoseg, AUTOSEG_INBOX_CRON = "*/2 * * * *").
+# See docs/operations.md.
+name: autoseg
+prefect-version: 3.9.4
+
+build: null
+push: null
+
+# The worker runs flows from the code at AUTOSEG_ROOT (the repository, or /opt/autoseg in the image).
+pull:
+  - prefect.deployments.steps.set_working_directory:
+      directory: "{{ $AUTOSEG_ROOT }}"
+
+deployments:
+  - name: campaign
+    entrypoint: flows/campaign.py:campaign_flow
+    description: >-
+      Label a field campaign: project satellite land cover into every thermal frame, refine,
+      evaluate against ground truth; outputs under `out`, metrics and plots in MLflow.
+    version: "0.1.0"
+    tags: [autoseg, campaign]
+    parameters: {}
+    enforce_parameter_schema: true
+    concurrency_limit: 2
+    work_pool:
+      name: "{{ $AUTOSEG_POOL }}"
+      work_queue_name: default
+      job_variables: {}
+    schedules: []
+
+  - name: inbox
+    entrypoint: flows/inbox.py:inbox_flow
+    description: >-
+      Scan the campaign inbox; start one `label-campaign/campaign` run per new or changed campaign
+      that is complete (all listed frames present and unchanged for two scans, or a READY marker).
+    version: "0.1.0"
+    tags: [autoseg, inbox]
+    parameters:
+      inbox: "{{ $AUTOSEG_INBOX }}"
+      out_root: "{{ $AUTOSEG_OUTPUTS }}"
+    enforce_parameter_schema: true
+    concurrency_limit: 1
+    work_pool:
+      name: "{{ $AUTOSEG_POOL }}"
+      work_queue_name: default
+      job_variables: {}
+    schedules:
+      - cron: "{{ $AUTOSEG_INBOX_CRON }}"
+        timezone: UTC
+        active: true
