@@ -13,7 +13,8 @@ Because the CRF's position features are global pixel coordinates (see :mod:`auto
 window splats onto the same permutohedral lattice as the whole raster would: a wide enough halo
 makes the tiled result equal to the untiled one except for a tiny fraction of pixels (measured
 in ``tests/crf/test_tiles.py`` and by ``bench/bench_crf.py``). The default halo is
-``ceil(2 * max(theta_alpha, theta_gamma))`` pixels, capped at ``tile // 2``.
+``ceil(max(theta_alpha, theta_gamma))`` pixels, capped at ``tile // 2`` (docs/crf.md gives the
+measured disagreement for other halos).
 
 Each task reads **its own window** from the input files (imagery read directly; land cover and the
 optional height warped on the fly onto the imagery grid with a ``WarpedVRT``: nearest for labels,
@@ -86,8 +87,8 @@ class Tile:
 
 
 def default_halo(params: CRFParams, tile: int) -> int:
-    """``ceil(2 * max(theta_alpha, theta_gamma))``, capped at ``tile // 2``."""
-    return int(min(math.ceil(2.0 * params.reach), tile // 2))
+    """``ceil(max(theta_alpha, theta_gamma))``, capped at ``tile // 2``."""
+    return int(min(math.ceil(params.reach), tile // 2))
 
 
 def plan_tiles(shape: tuple[int, int], tile: int, halo: int) -> list[Tile]:
@@ -146,8 +147,10 @@ class RasterInputs:
     """Paths and reading options of one refinement; what a worker needs to read any window.
 
     Attributes:
-        landcover: land cover GeoTIFF (band 1 labels of ``src_scheme``; optional probability
-            bands after it), any CRS and resolution.
+        landcover: land cover GeoTIFF, any CRS and resolution: one label band of
+            ``src_scheme``, or labels plus one probability band per class (the label band is the
+            one whose description is ``label``, else band 1; the others are the probabilities
+            in class-id order).
         imagery: the conditioning imagery GeoTIFF; its grid is the output grid.
         bands: 1-based imagery band indexes to use, in the preset's band order.
         src_scheme: class scheme of the land cover.
@@ -195,16 +198,22 @@ def read_window(inputs: RasterInputs, window: Window) -> dict[str, np.ndarray | 
         image *= np.float32(inputs.image_scale)
     grid = {"crs": crs, "transform": transform, "height": height, "width": width}
     with rasterio.open(inputs.landcover) as lc:
+        file_nodata = lc.nodata
         nodata = inputs.landcover_nodata
         if nodata is None:
-            nodata = IGNORE if lc.nodata is None else int(lc.nodata)
-        with WarpedVRT(lc, resampling=Resampling.nearest, nodata=nodata, **grid) as vrt:
-            labels = vrt.read(1, window=rw)
-        bands = [labels[None].astype(np.float32)]
-        if lc.count > 1:
-            with WarpedVRT(lc, resampling=Resampling.bilinear, nodata=nodata, **grid) as vrt:
-                bands.append(vrt.read(list(range(2, lc.count + 1)), window=rw,
-                                      out_dtype="float32"))
+            nodata = IGNORE if file_nodata is None or np.isnan(file_nodata) else int(file_nodata)
+        vrt_nodata = nodata if file_nodata is None or not np.isnan(file_nodata) else np.nan
+        # the label band: the one described "label" (Dynamic World exports put it last), else 1
+        desc = [d or "" for d in lc.descriptions]
+        label_band = desc.index("label") + 1 if "label" in desc else 1
+        prob_bands = [b for b in range(1, lc.count + 1) if b != label_band]
+        with WarpedVRT(lc, resampling=Resampling.nearest, nodata=vrt_nodata, **grid) as vrt:
+            labels = vrt.read(label_band, window=rw, out_dtype="float32")
+        labels = np.where(np.isfinite(labels), labels, nodata)
+        bands = [labels[None]]
+        if prob_bands:
+            with WarpedVRT(lc, resampling=Resampling.bilinear, nodata=vrt_nodata, **grid) as vrt:
+                bands.append(vrt.read(prob_bands, window=rw, out_dtype="float32"))
     landcover = np.concatenate(bands) if len(bands) > 1 else labels[None]
     h = None
     if inputs.height is not None:

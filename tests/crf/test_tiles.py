@@ -64,7 +64,7 @@ def test_tiled_equals_untiled_except_a_tiny_fraction(tmp_path):
                           n_workers=1, processes=False)
     tiled = refine_raster(inputs, PARAMS, tmp_path / "tiled.tif", tile=64, n_workers=1,
                           processes=False)
-    assert whole.tiles == 1 and tiled.tiles == 16 and tiled.halo == 32
+    assert whole.tiles == 1 and tiled.tiles == 16 and tiled.halo == 20
     with rasterio.open(whole.path) as a, rasterio.open(tiled.path) as b:
         wa, wb = a.read(1), b.read(1)
         assert b.profile["blockxsize"] == 64 and b.overviews(1)  # COG with overviews
