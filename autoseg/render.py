@@ -109,7 +109,8 @@ class LabelRenderer:
         self._remap = ((h - 1 - r_idx) * w + c_idx).astype(np.intp)
         self._zbuf = np.zeros((h, w), dtype=np.uint32)
         rays_h = np.concatenate([self._xy, np.ones((self._xy.shape[0], 1))], axis=1)
-        self._rays_h = rays_h.astype(np.float32)
+        self._x32 = np.ascontiguousarray(self._xy[:, 0], dtype=np.float32)
+        self._y32 = np.ascontiguousarray(self._xy[:, 1], dtype=np.float32)
         self._inv_norm = (1.0 / np.linalg.norm(rays_h, axis=1)).astype(np.float32)
         cx, cy = self.pinhole_cxcy
         self._gl_camera = pyrender.IntrinsicsCamera(
@@ -118,6 +119,9 @@ class LabelRenderer:
         self._scene = pyrender.Scene(bg_color=(0, 0, 0, 0), ambient_light=(1.0, 1.0, 1.0))
         self._cam_node = self._scene.add(self._gl_camera)
         self._mesh_node = None
+        self._prim = None
+        self._faces: np.ndarray | None = None
+        self._n_vertices = 0
         self._renderer = pyrender.OffscreenRenderer(w, h)
         self._flags = (
             pyrender.RenderFlags.DEPTH_ONLY
@@ -167,6 +171,15 @@ class LabelRenderer:
         )
         return self._zbuf
 
+    def _read_depth_default(self):
+        """Like :meth:`_read_depth_raw`, for platforms without framebuffer objects (OSMesa)."""
+        from OpenGL import GL
+
+        w, h = self.pinhole_size
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
+        GL.glReadPixels(0, 0, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_UNSIGNED_INT, self._zbuf)
+        return self._zbuf
+
     def _configure_framebuffer(self) -> None:
         """Replacement for pyrender's main framebuffer: one single-sample depth + colour target.
 
@@ -208,14 +221,35 @@ class LabelRenderer:
         if self._renderer is None:
             raise RuntimeError("this LabelRenderer is closed")
         pyrender = self._pyrender
-        prim = pyrender.Primitive(
-            positions=mesh.vertices, indices=mesh.faces, mode=pyrender.constants.GLTF.TRIANGLES
-        )
-        node = pyrender.Node(mesh=pyrender.Mesh([prim]))
-        if self._mesh_node is not None:
-            self._scene.remove_node(self._mesh_node)
-        self._scene.add_node(node)
-        self._mesh_node = node
+        vertices = np.ascontiguousarray(mesh.vertices, dtype=np.float32)
+        prim = self._prim
+        if (
+            prim is not None
+            and prim._buffers
+            and self._faces is mesh.faces
+            and self._n_vertices == len(vertices)
+        ):
+            # Same topology as the last frame (the static index buffer): overwrite the vertex
+            # positions in place instead of building and uploading a new pyrender mesh.
+            from OpenGL import GL
+
+            self._renderer._platform.make_current()
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[0])
+            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, vertices.nbytes, vertices)
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
+            node = self._mesh_node
+        else:
+            prim = pyrender.Primitive(
+                positions=vertices, indices=mesh.faces, mode=pyrender.constants.GLTF.TRIANGLES
+            )
+            node = pyrender.Node(mesh=pyrender.Mesh([prim]))
+            if self._mesh_node is not None:
+                self._scene.remove_node(self._mesh_node)
+            self._scene.add_node(node)
+            self._mesh_node = node
+            self._prim = prim
+            self._faces = mesh.faces
+            self._n_vertices = len(vertices)
         cam_pose = np.eye(4)
         cam_pose[:3, :3] = pose.R_render_cam @ _CV_TO_GL
         self._scene.set_pose(self._cam_node, cam_pose)
@@ -229,14 +263,24 @@ class LabelRenderer:
         # instance hooks (see their docstrings): single-sample target, raw depth readback
         inner._read_main_framebuffer = self._read_depth_raw
         inner._configure_main_framebuffer = self._configure_framebuffer
-        self._renderer.render(self._scene, flags=self._flags, seg_node_map={node: (255, 255, 255)})
+        inner.read_depth_buf = self._read_depth_default
+        out = self._renderer.render(self._scene, flags=self._flags, seg_node_map={node: (255, 255, 255)})
+        if out is not self._zbuf:  # a pyrender version whose readback path we did not hook
+            raise RuntimeError("unexpected pyrender readback path; the depth buffer was not read")
         return znear, zfar
 
     def _linear_depth(self, znear: float, zfar: float) -> np.ndarray:
-        """Linear depth (metres, 0 = nothing) of every raw pixel, ``(H*W,)`` float64."""
+        """Linear depth (metres, 0 = nothing) of every raw pixel, ``(H*W,)`` float32.
+
+        With ``M = 2**32 - 1`` and the stored value ``raw``, the NDC depth is ``2 raw / M - 1``
+        and the linear depth ``2 n f / (f + n - z_ndc (f - n))`` simplifies to
+        ``(n f M / (f - n)) / (f M / (f - n) - raw)`` (computed in float64).
+        """
         raw = self._zbuf.ravel()[self._remap]
-        d = raw * (2.0 / 4294967295.0) - 1.0  # NDC z in [-1, 1]
-        depth = (2.0 * znear * zfar) / (zfar + znear - d * (zfar - znear))
+        m = 4294967295.0
+        c1 = znear * zfar * m / (zfar - znear)
+        c2 = zfar * m / (zfar - znear)
+        depth = (c1 / (c2 - raw)).astype(np.float32)
         depth[raw == 4294967295] = 0.0
         return depth
 
@@ -270,29 +314,38 @@ class LabelRenderer:
         cam = self.camera
         shape = (cam.height, cam.width)
         if mesh.vertices.size == 0:
-            depth = np.zeros(shape[0] * shape[1])
+            depth = np.zeros(shape[0] * shape[1], dtype=np.float32)
         else:
             depth = self._linear_depth(*self._draw(mesh, pose))
         hit = depth > 0
-        # ray directions (not unit) in the render frame: R @ (x, y, 1)
-        dirs = self._rays_h @ pose.R_render_cam.T.astype(np.float32)
+        r = pose.R_render_cam.astype(np.float32)
+        x, y = self._x32, self._y32
         terrain = mesh.terrain
         known = terrain.known_class
         t = terrain.landcover_transform
         k = pose.scale_factor
-        # raster (col, row) of the surface point E = E0 + k * depth * dir_x (same for N)
-        col = depth * (k / t.a) * dirs[:, 0] + (pose.position_map[0] - t.c) / t.a
-        row = depth * (k / t.e) * dirs[:, 1] + (pose.position_map[1] - t.f) / t.e
+        # raster (col, row) of the surface point: E = E0 + k * depth * (R @ (x, y, 1))_x, same for N
+        dk = depth * np.float32(k)
+        col = dk * (x * (r[0, 0] / t.a) + (y * (r[0, 1] / t.a) + r[0, 2] / t.a))
+        col += np.float32((pose.position_map[0] - t.c) / t.a)
+        row = dk * (x * (r[1, 0] / t.e) + (y * (r[1, 1] / t.e) + r[1, 2] / t.e))
+        row += np.float32((pose.position_map[1] - t.f) / t.e)
         rows, cols = known.shape
         inside = hit & (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
-        flat = np.where(inside, row.astype(np.intp) * cols + col.astype(np.intp), 0)
+        itype = np.int32 if rows * cols < 2**31 else np.intp
+        flat = row.astype(itype)
+        flat *= cols
+        flat += col.astype(itype)
+        flat[~inside] = 0
         labels = known.ravel()[flat]
         labels[~inside] = UNKNOWN
         # no terrain met: sky above the geometric horizon, unknown below
-        up = dirs[:, 2] * self._inv_norm
-        sky = (~hit) & (up > -np.sin(self.horizon_dip(mesh, pose)))
-        labels[sky] = SKY
-        return RenderResult(labels=labels.reshape(shape), depth=depth.reshape(shape).astype(np.float32))
+        miss = ~hit
+        if miss.any():
+            up = (x * r[2, 0] + (y * r[2, 1] + r[2, 2])) * self._inv_norm
+            labels[miss & (up > -np.sin(self.horizon_dip(mesh, pose)))] = SKY
+        shape = (cam.height, cam.width)
+        return RenderResult(labels=labels.reshape(shape), depth=depth.reshape(shape))
 
     @staticmethod
     def horizon_dip(mesh: TerrainMesh, pose: CameraPose) -> float:

@@ -223,3 +223,48 @@ def test_renderer_rejects_mesh_of_another_pose(renderers):
     mesh = build_mesh(make_terrain(float(e0), float(n0), 0, 0, 0), p1, PINHOLE, SPEC)
     with pytest.raises(ValueError, match="another pose"):
         renderers[False].render(mesh, p2)
+
+
+_PLATFORM_SCRIPT = """
+import os, sys
+sys.path.insert(0, {tests!r})
+import numpy as np
+from test_render import CASES, DISTORTED, SPEC, CRS, make_terrain, reference, Rotation
+from autoseg.geo.camera import CameraMount
+from autoseg.geo.pose import camera_pose
+from autoseg.geo.rotations import quat_from_euler_zyx
+from autoseg.geo.utm import MapFrame
+from autoseg.render import LabelRenderer
+from autoseg.terrain import build_mesh
+lat, lon, h, ypr, mypr, a, b, c, _ = CASES["sloped_mount_roll_far_zone"]
+ref, _, (e0, n0) = reference(DISTORTED, lat, lon, h, ypr, mypr, a, b, c)
+r_mount = Rotation.from_euler("ZYX", mypr, degrees=True).as_matrix() @ np.array(
+    [[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float)
+qx, qy, qz, qw = Rotation.from_matrix(r_mount).as_quat()
+pose = camera_pose(lat, lon, h, quat_from_euler_zyx(*np.radians(ypr)), CameraMount((qw, qx, qy, qz)),
+                   MapFrame(CRS))
+with LabelRenderer(DISTORTED) as r:
+    out = r.render(build_mesh(make_terrain(e0, n0, a, b, c), pose, DISTORTED, SPEC), pose)
+np.save({out!r}, out.labels)
+"""
+
+
+@pytest.mark.slow
+def test_osmesa_and_egl_give_the_same_labels(tmp_path):
+    """OSMesa (no framebuffer objects: another readback path) and EGL render identical labels."""
+    import os
+    import subprocess
+    import sys
+
+    platform = "osmesa"
+    tests = os.path.dirname(os.path.abspath(__file__))
+    paths = {}
+    for plat in ("egl", platform):
+        out = tmp_path / f"{plat}.npy"
+        env = dict(os.environ, PYOPENGL_PLATFORM=plat)
+        subprocess.run([sys.executable, "-c", _PLATFORM_SCRIPT.format(tests=tests, out=str(out))],
+                       env=env, check=True, timeout=300)
+        paths[plat] = np.load(out)
+    same = (paths["egl"] == paths[platform]).mean()
+    assert same > 0.999, same
+    assert np.isin(paths[platform], CLASSES).mean() > 0.5
