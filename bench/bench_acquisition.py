@@ -35,9 +35,20 @@ from autoseg.sources.stac import PlanetaryComputerSource  # noqa: E402
 
 def cog(path: Path, arr, crs, tr, nodata):
     path.parent.mkdir(parents=True, exist_ok=True)
-    with rasterio.open(path, "w", driver="COG", width=arr.shape[1], height=arr.shape[0], count=1,
-                       dtype=arr.dtype, crs=crs, transform=tr, nodata=nodata, blocksize=512,
-                       compress="deflate") as ds:
+    with rasterio.open(
+        path,
+        "w",
+        driver="COG",
+        width=arr.shape[1],
+        height=arr.shape[0],
+        count=1,
+        dtype=arr.dtype,
+        crs=crs,
+        transform=tr,
+        nodata=nodata,
+        blocksize=512,
+        compress="deflate",
+    ) as ds:
         ds.write(arr, 1)
 
 
@@ -57,24 +68,53 @@ def main() -> None:
                 a = np.kron(a, np.ones((1, 1), np.uint8))
                 p = tmp / f"data/lulc/t{i}{j}.tif"
                 cog(p, a, "EPSG:32633", from_origin(x0 + j * 6000, y0 - i * 6000, 10, 10), 0)
-                items.append(ss.cog_item(p, f"{st.cog_url}/lulc/t{i}{j}.tif", "io-lulc-annual-v02", "data",
-                                         f"t{i}{j}", "2023-01-01T00:00:00Z"))
+                items.append(
+                    ss.cog_item(
+                        p,
+                        f"{st.cog_url}/lulc/t{i}{j}.tif",
+                        "io-lulc-annual-v02",
+                        "data",
+                        f"t{i}{j}",
+                        "2023-01-01T00:00:00Z",
+                    )
+                )
         lon0, lat0, step = 13.6, 48.40, 1 / 32400  # 1/9 arc-second
         for i in range(2):
             for j in range(2):
                 n = 2700  # 0.083 deg
                 lon = lon0 + j * n * step + (np.arange(n) + 0.5) * step
                 lat = lat0 - i * n * step - (np.arange(n) + 0.5) * step
-                z = (300 + 800 * (lon[None, :] - 13.6) + 1200 * (lat[:, None] - 48.3)).astype(np.float32)
+                z = (300 + 800 * (lon[None, :] - 13.6) + 1200 * (lat[:, None] - 48.3)).astype(
+                    np.float32
+                )
                 p = tmp / f"data/dem/d{i}{j}.tif"
-                cog(p, z, "EPSG:4326", from_origin(lon0 + j * n * step, lat0 - i * n * step, step, step), -9999.0)
-                items.append(ss.cog_item(p, f"{st.cog_url}/dem/d{i}{j}.tif", "3dep-lidar-dtm", "data",
-                                         f"d{i}{j}", "2020-01-01T00:00:00Z"))
+                cog(
+                    p,
+                    z,
+                    "EPSG:4326",
+                    from_origin(lon0 + j * n * step, lat0 - i * n * step, step, step),
+                    -9999.0,
+                )
+                items.append(
+                    ss.cog_item(
+                        p,
+                        f"{st.cog_url}/dem/d{i}{j}.tif",
+                        "3dep-lidar-dtm",
+                        "data",
+                        f"d{i}{j}",
+                        "2020-01-01T00:00:00Z",
+                    )
+                )
         st.publish([ss.collection("io-lulc-annual-v02"), ss.collection("3dep-lidar-dtm")], items)
         bounds = (x0 + 1000, y0 - 11000, x0 + 11000, y0 - 1000)  # 10 km x 10 km
         cache = RasterCache(tmp / "cache")
-        print(f"stack start: postgres {st.timings['postgres']:.2f} s, api {st.timings['api']:.2f} s")
-        for kind, col, res in [("landcover", "io-lulc-annual-v02", 10.0), ("elevation", "3dep-lidar-dtm", 3.0)]:
+        print(
+            f"stack start: postgres {st.timings['postgres']:.2f} s, api {st.timings['api']:.2f} s"
+        )
+        for kind, col, res in [
+            ("landcover", "io-lulc-annual-v02", 10.0),
+            ("elevation", "3dep-lidar-dtm", 3.0),
+        ]:
             grid = GridSpec("EPSG:32633", bounds, res)
             req = LayerRequest(kind, grid, (date(2019, 1, 1), date(2023, 12, 31)))
             for label in ("cold", "warm"):
@@ -82,8 +122,10 @@ def main() -> None:
                 t = time.perf_counter()
                 r = src.read(req)
                 dt = time.perf_counter() - t
-                print(f"{kind:9s} {res:4.0f} m {grid.shape[0]}x{grid.shape[1]} {label}: {dt:6.2f} s  "
-                      f"coverage {r.coverage:.3f}  peak RSS {rss_mb():.0f} MB")
+                print(
+                    f"{kind:9s} {res:4.0f} m {grid.shape[0]}x{grid.shape[1]} {label}: {dt:6.2f} s  "
+                    f"coverage {r.coverage:.3f}  peak RSS {rss_mb():.0f} MB"
+                )
         print(f"bytes served by the COG server: {st.cogs.bytes_sent / 1e6:.1f} MB")
 
 

@@ -57,11 +57,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def _wait_port(port: int, timeout: float, proc: subprocess.Popen | None = None, what: str = "") -> None:
+def _wait_port(
+    port: int, timeout: float, proc: subprocess.Popen | None = None, what: str = ""
+) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if proc is not None and proc.poll() is not None:
-            raise ServerError(f"{what} exited with code {proc.returncode} before listening on {port}")
+            raise ServerError(
+                f"{what} exited with code {proc.returncode} before listening on {port}"
+            )
         with socket.socket() as s:
             s.settimeout(0.2)
             if s.connect_ex(("127.0.0.1", port)) == 0:
@@ -96,7 +100,7 @@ class Postgres:
 
     @property
     def dsn(self) -> str:
-        """libpq connection string."""
+        """Libpq connection string."""
         return f"postgresql://{self.user}:any@127.0.0.1:{self.port}/{self.database}"
 
     @property
@@ -124,7 +128,9 @@ class Postgres:
     def _run(self, args: list[str], what: str) -> None:
         res = subprocess.run(self._as_pg(args), capture_output=True, text=True)
         if res.returncode != 0:
-            raise ServerError(f"{what} failed ({res.returncode}): {res.stderr.strip() or res.stdout.strip()}")
+            raise ServerError(
+                f"{what} failed ({res.returncode}): {res.stderr.strip() or res.stdout.strip()}"
+            )
 
     def _template(self) -> Path:
         cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "autoseg"
@@ -141,15 +147,30 @@ class Postgres:
             try:
                 pwd.getpwnam("postgres")
             except KeyError:
-                raise ServerError("no 'postgres' system user: apt-get install postgresql-15") from None
+                raise ServerError(
+                    "no 'postgres' system user: apt-get install postgresql-15"
+                ) from None
         template = self._template()
         self.root.mkdir(parents=True, exist_ok=True)
         fresh = not (template / "PG_VERSION").exists()
         if fresh:
             self.data.mkdir()
             self._chown(self.root)
-            self._run([str(PG_BIN / "initdb"), "-D", str(self.data), "-U", "postgres", "-A", "trust",
-                       "-E", "UTF8", "--no-sync"], "initdb")
+            self._run(
+                [
+                    str(PG_BIN / "initdb"),
+                    "-D",
+                    str(self.data),
+                    "-U",
+                    "postgres",
+                    "-A",
+                    "trust",
+                    "-E",
+                    "UTF8",
+                    "--no-sync",
+                ],
+                "initdb",
+            )
         else:
             shutil.copytree(template, self.data, symlinks=True)
             self._chown(self.root)
@@ -157,10 +178,26 @@ class Postgres:
         sockdir = self.root / "sock"
         sockdir.mkdir(exist_ok=True)
         self._chown(sockdir)
-        opts = (f"-p {self.port} -c listen_addresses=127.0.0.1 -c unix_socket_directories={sockdir} "
-                "-c fsync=off -c synchronous_commit=off -c full_page_writes=off")
-        self._run([str(PG_BIN / "pg_ctl"), "-D", str(self.data), "-l", str(self.root / "log"), "-w",
-                   "-t", str(int(timeout)), "-o", opts, "start"], "pg_ctl start")
+        opts = (
+            f"-p {self.port} -c listen_addresses=127.0.0.1 -c unix_socket_directories={sockdir} "
+            "-c fsync=off -c synchronous_commit=off -c full_page_writes=off"
+        )
+        self._run(
+            [
+                str(PG_BIN / "pg_ctl"),
+                "-D",
+                str(self.data),
+                "-l",
+                str(self.root / "log"),
+                "-w",
+                "-t",
+                str(int(timeout)),
+                "-o",
+                opts,
+                "start",
+            ],
+            "pg_ctl start",
+        )
         if fresh:
             self._install_pgstac()
             self._save_template(template)
@@ -171,7 +208,9 @@ class Postgres:
         from pypgstac.db import PgstacDB
         from pypgstac.migrate import Migrate
 
-        with psycopg.connect(self.dsn.replace(f"/{self.database}", "/postgres"), autocommit=True) as c:
+        with psycopg.connect(
+            self.dsn.replace(f"/{self.database}", "/postgres"), autocommit=True
+        ) as c:
             c.execute(f"CREATE DATABASE {self.database}")
         db = PgstacDB(dsn=self.dsn)
         try:
@@ -180,30 +219,55 @@ class Postgres:
             db.close()
         with psycopg.connect(self.dsn, autocommit=True) as c:
             # numberMatched in search responses
-            c.execute("INSERT INTO pgstac.pgstac_settings (name, value) VALUES ('context', 'on') "
-                      "ON CONFLICT (name) DO UPDATE SET value = EXCLUDED.value")
+            c.execute(
+                "INSERT INTO pgstac.pgstac_settings (name, value) VALUES ('context', 'on') "
+                "ON CONFLICT (name) DO UPDATE SET value = EXCLUDED.value"
+            )
 
     def _save_template(self, template: Path) -> None:
         # a clean copy: stop, copy, start again
-        self._run([str(PG_BIN / "pg_ctl"), "-D", str(self.data), "-m", "fast", "-w", "stop"], "pg_ctl stop")
+        self._run(
+            [str(PG_BIN / "pg_ctl"), "-D", str(self.data), "-m", "fast", "-w", "stop"],
+            "pg_ctl stop",
+        )
         tmp = template.with_name(template.name + f".tmp{os.getpid()}")
         with contextlib.suppress(OSError):
             shutil.rmtree(tmp)
         tmp.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copytree(self.data, tmp, symlinks=True, ignore=shutil.ignore_patterns("postmaster.*"))
+        shutil.copytree(
+            self.data, tmp, symlinks=True, ignore=shutil.ignore_patterns("postmaster.*")
+        )
         with contextlib.suppress(OSError):
             tmp.rename(template)
         sockdir = self.root / "sock"
-        opts = (f"-p {self.port} -c listen_addresses=127.0.0.1 -c unix_socket_directories={sockdir} "
-                "-c fsync=off -c synchronous_commit=off -c full_page_writes=off")
-        self._run([str(PG_BIN / "pg_ctl"), "-D", str(self.data), "-l", str(self.root / "log"), "-w",
-                   "-o", opts, "start"], "pg_ctl start")
+        opts = (
+            f"-p {self.port} -c listen_addresses=127.0.0.1 -c unix_socket_directories={sockdir} "
+            "-c fsync=off -c synchronous_commit=off -c full_page_writes=off"
+        )
+        self._run(
+            [
+                str(PG_BIN / "pg_ctl"),
+                "-D",
+                str(self.data),
+                "-l",
+                str(self.root / "log"),
+                "-w",
+                "-o",
+                opts,
+                "start",
+            ],
+            "pg_ctl start",
+        )
 
     def stop(self) -> None:
         """Stop the cluster and remove its folder."""
         if (self.data / "postmaster.pid").exists():
-            subprocess.run(self._as_pg([str(PG_BIN / "pg_ctl"), "-D", str(self.data), "-m", "immediate",
-                                        "-w", "stop"]), capture_output=True)
+            subprocess.run(
+                self._as_pg(
+                    [str(PG_BIN / "pg_ctl"), "-D", str(self.data), "-m", "immediate", "-w", "stop"]
+                ),
+                capture_output=True,
+            )
         if self._own_root:
             shutil.rmtree(self.root, ignore_errors=True)
 
@@ -228,12 +292,31 @@ class StacApi:
 
     def start(self, timeout: float = 60.0) -> StacApi:
         """Start uvicorn and wait until the API answers."""
-        env = {**os.environ, **self.pg.env, "ENABLE_TRANSACTIONS_EXTENSIONS": "false",
-               "DB_MIN_CONN_SIZE": "1", "DB_MAX_CONN_SIZE": "4", "WEB_CONCURRENCY": "1"}
+        env = {
+            **os.environ,
+            **self.pg.env,
+            "ENABLE_TRANSACTIONS_EXTENSIONS": "false",
+            "DB_MIN_CONN_SIZE": "1",
+            "DB_MAX_CONN_SIZE": "4",
+            "WEB_CONCURRENCY": "1",
+        }
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "uvicorn", "--factory", "stac_fastapi.pgstac.app:create_app",
-             "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"],
-            env=env, stdout=self._log, stderr=subprocess.STDOUT,
+            [
+                sys.executable,
+                "-m",
+                "uvicorn",
+                "--factory",
+                "stac_fastapi.pgstac.app:create_app",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(self.port),
+                "--log-level",
+                "warning",
+            ],
+            env=env,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
         )
         try:
             _wait_port(self.port, timeout, self.proc, "stac-fastapi-pgstac (uvicorn)")
@@ -367,8 +450,10 @@ class _Handler(BaseHTTPRequestHandler):
                 return
             status = 206
         self.send_response(status)
-        self.send_header("Content-Type", "image/tiff" if path.suffix in (".tif", ".tiff") else
-                         "application/octet-stream")
+        self.send_header(
+            "Content-Type",
+            "image/tiff" if path.suffix in (".tif", ".tiff") else "application/octet-stream",
+        )
         self.send_header("Accept-Ranges", "bytes")
         self.send_header("Content-Length", str(end - start + 1))
         if status == 206:
@@ -386,7 +471,9 @@ class _Handler(BaseHTTPRequestHandler):
         up = urlparse(self.server.upstream)
         n = int(self.headers.get("Content-Length") or 0)
         body = self.rfile.read(n) if n else None
-        headers = {k: v for k, v in self.headers.items() if k.lower() not in ("connection", "keep-alive")}
+        headers = {
+            k: v for k, v in self.headers.items() if k.lower() not in ("connection", "keep-alive")
+        }
         try:
             conn = http.client.HTTPConnection(up.hostname, up.port, timeout=30)
             conn.request(self.command, self.path, body=body, headers=headers)
@@ -413,9 +500,13 @@ class _Handler(BaseHTTPRequestHandler):
             return
         account, container = parts[-2], parts[-1]
         self.server.tokens_issued += 1
-        body = json.dumps({"msft:expiry": "2099-01-01T00:00:00Z",
-                           "token": f"st=2024-01-01&se=2099-01-01&sp=rl&sv=2021&sr=c&skoid={account}"
-                                    f"&sktid={container}&sig=local{self.server.tokens_issued}"})
+        body = json.dumps(
+            {
+                "msft:expiry": "2099-01-01T00:00:00Z",
+                "token": f"st=2024-01-01&se=2099-01-01&sp=rl&sv=2021&sr=c&skoid={account}"
+                f"&sktid={container}&sig=local{self.server.tokens_issued}",
+            }
+        )
         self._plain(200, body.encode(), "application/json")
 
 
@@ -430,7 +521,9 @@ class LocalHTTPServer(ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = True
 
-    def __init__(self, mode: str, root: Path | None = None, upstream: str | None = None, port: int = 0):
+    def __init__(
+        self, mode: str, root: Path | None = None, upstream: str | None = None, port: int = 0
+    ):
         super().__init__(("127.0.0.1", port), _Handler)
         self.mode = mode
         self.root = Path(root).resolve() if root else Path("/nonexistent")
@@ -440,8 +533,9 @@ class LocalHTTPServer(ThreadingHTTPServer):
         self.faults = _Faults()
         self.bytes_sent = 0
         self.tokens_issued = 0
-        self._thread = threading.Thread(target=self.serve_forever, kwargs={"poll_interval": 0.05},
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True
+        )
 
     @property
     def url(self) -> str:
@@ -458,7 +552,9 @@ class LocalHTTPServer(ThreadingHTTPServer):
         self.shutdown()
         self.server_close()
 
-    def fail_next(self, n: int, status: int = 503, match: str | None = None, hang_s: float = 0.0) -> None:
+    def fail_next(
+        self, n: int, status: int = 503, match: str | None = None, hang_s: float = 0.0
+    ) -> None:
         """Answer the next ``n`` requests (whose path matches regex ``match``) with ``status``."""
         with self.faults.lock:
             self.faults.remaining = n
@@ -568,9 +664,17 @@ class StacStack:
 # STAC metadata for a COG, shaped as Planetary Computer shapes it
 
 
-def cog_item(path: Path | str, href: str, collection: str, asset: str, item_id: str, datetime_: str,
-             properties: dict | None = None, start_end: tuple[str, str] | None = None,
-             roles: tuple[str, ...] = ("data",)) -> dict:
+def cog_item(
+    path: Path | str,
+    href: str,
+    collection: str,
+    asset: str,
+    item_id: str,
+    datetime_: str,
+    properties: dict | None = None,
+    start_end: tuple[str, str] | None = None,
+    roles: tuple[str, ...] = ("data",),
+) -> dict:
     """A STAC item for one COG: WGS84 footprint, ``proj:*`` and ``raster:bands`` from the file.
 
     Args:
@@ -585,42 +689,85 @@ def cog_item(path: Path | str, href: str, collection: str, asset: str, item_id: 
 
     with rasterio.open(path) as ds:
         b = ds.bounds
-        ring = [[b.left, b.bottom], [b.right, b.bottom], [b.right, b.top], [b.left, b.top], [b.left, b.bottom]]
+        ring = [
+            [b.left, b.bottom],
+            [b.right, b.bottom],
+            [b.right, b.top],
+            [b.left, b.top],
+            [b.left, b.bottom],
+        ]
         # densify so the WGS84 footprint follows the projected edges
-        geom = transform_geom(ds.crs, "EPSG:4326", {"type": "Polygon", "coordinates": [ring]},
-                              antimeridian_cutting=True, precision=7)
+        geom = transform_geom(
+            ds.crs,
+            "EPSG:4326",
+            {"type": "Polygon", "coordinates": [ring]},
+            antimeridian_cutting=True,
+            precision=7,
+        )
         xs = [p[0] for p in geom["coordinates"][0]]
         ys = [p[1] for p in geom["coordinates"][0]]
         epsg = ds.crs.to_epsg()
         t = ds.transform
-        bands = [{"data_type": str(ds.dtypes[i]), "nodata": ds.nodata, "spatial_resolution": abs(t.a)}
-                 for i in range(ds.count)]
+        bands = [
+            {"data_type": str(ds.dtypes[i]), "nodata": ds.nodata, "spatial_resolution": abs(t.a)}
+            for i in range(ds.count)
+        ]
         shape = [ds.height, ds.width]
-    props = {"datetime": datetime_, "proj:epsg": epsg, "proj:shape": shape,
-             "proj:transform": [t.a, t.b, t.c, t.d, t.e, t.f], **(properties or {})}
+    props = {
+        "datetime": datetime_,
+        "proj:epsg": epsg,
+        "proj:shape": shape,
+        "proj:transform": [t.a, t.b, t.c, t.d, t.e, t.f],
+        **(properties or {}),
+    }
     if start_end:
         props["start_datetime"], props["end_datetime"] = start_end
     return {
-        "type": "Feature", "stac_version": "1.0.0",
-        "stac_extensions": ["https://stac-extensions.github.io/projection/v1.1.0/schema.json",
-                            "https://stac-extensions.github.io/raster/v1.1.0/schema.json"],
-        "id": item_id, "collection": collection,
-        "geometry": geom, "bbox": [min(xs), min(ys), max(xs), max(ys)],
-        "properties": props, "links": [],
-        "assets": {asset: {"href": href, "type": "image/tiff; application=geotiff; profile=cloud-optimized",
-                           "roles": list(roles), "proj:epsg": epsg, "proj:shape": shape,
-                           "proj:transform": props["proj:transform"], "raster:bands": bands}},
+        "type": "Feature",
+        "stac_version": "1.0.0",
+        "stac_extensions": [
+            "https://stac-extensions.github.io/projection/v1.1.0/schema.json",
+            "https://stac-extensions.github.io/raster/v1.1.0/schema.json",
+        ],
+        "id": item_id,
+        "collection": collection,
+        "geometry": geom,
+        "bbox": [min(xs), min(ys), max(xs), max(ys)],
+        "properties": props,
+        "links": [],
+        "assets": {
+            asset: {
+                "href": href,
+                "type": "image/tiff; application=geotiff; profile=cloud-optimized",
+                "roles": list(roles),
+                "proj:epsg": epsg,
+                "proj:shape": shape,
+                "proj:transform": props["proj:transform"],
+                "raster:bands": bands,
+            }
+        },
     }
 
 
-def collection(collection_id: str, description: str = "", bbox: list[float] | None = None,
-               interval: tuple[str | None, str | None] = (None, None), summaries: dict | None = None) -> dict:
+def collection(
+    collection_id: str,
+    description: str = "",
+    bbox: list[float] | None = None,
+    interval: tuple[str | None, str | None] = (None, None),
+    summaries: dict | None = None,
+) -> dict:
     """A STAC collection document (Planetary Computer's ids, e.g. ``io-lulc-annual-v02``)."""
     return {
-        "type": "Collection", "stac_version": "1.0.0", "id": collection_id,
-        "description": description or collection_id, "license": "proprietary", "links": [],
-        "extent": {"spatial": {"bbox": [bbox or [-180, -90, 180, 90]]},
-                   "temporal": {"interval": [list(interval)]}},
+        "type": "Collection",
+        "stac_version": "1.0.0",
+        "id": collection_id,
+        "description": description or collection_id,
+        "license": "proprietary",
+        "links": [],
+        "extent": {
+            "spatial": {"bbox": [bbox or [-180, -90, 180, 90]]},
+            "temporal": {"interval": [list(interval)]},
+        },
         "summaries": summaries or {},
     }
 
@@ -636,10 +783,18 @@ def _main() -> None:
             cols = json.loads(Path(args.collections).read_text())
             items = []
             if args.items:
-                items = [json.loads(line) for line in Path(args.items).read_text().splitlines() if line.strip()]
+                items = [
+                    json.loads(line)
+                    for line in Path(args.items).read_text().splitlines()
+                    if line.strip()
+                ]
             stack.publish(cols, items)
-        print(json.dumps({"api_url": stack.api_url, "cog_url": stack.cog_url, "sas_url": stack.sas_url}),
-              flush=True)
+        print(
+            json.dumps(
+                {"api_url": stack.api_url, "cog_url": stack.cog_url, "sas_url": stack.sas_url}
+            ),
+            flush=True,
+        )
         with contextlib.suppress(KeyboardInterrupt):
             while True:
                 time.sleep(3600)

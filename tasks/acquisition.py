@@ -41,7 +41,9 @@ def _with_cache(options: dict[str, Any]) -> dict[str, Any]:
 
 def _source(provider: str, options: dict[str, Any]):
     if provider not in REMOTE:
-        raise ValueError(f"acquire_layer is for remote providers {REMOTE}; read {provider!r} layers directly")
+        raise ValueError(
+            f"acquire_layer is for remote providers {REMOTE}; read {provider!r} layers directly"
+        )
     return open_source(provider, **_with_cache(options))
 
 
@@ -80,8 +82,13 @@ def acquire_layer(provider: str, options: dict[str, Any], request: LayerRequest)
     raster = src.read(request)
     path = src.cache.path(src.cache_parts(request))
     logger = get_run_logger()
-    logger.info("%s %s: %s (%.1f%% covered)", provider, request.kind, path,
-                100 * (raster.coverage if raster.coverage is not None else 1.0))
+    logger.info(
+        "%s %s: %s (%.1f%% covered)",
+        provider,
+        request.kind,
+        path,
+        100 * (raster.coverage if raster.coverage is not None else 1.0),
+    )
     return str(path)
 
 

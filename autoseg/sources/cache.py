@@ -60,14 +60,24 @@ class CacheKey:
     extra: dict = field(default_factory=dict)
 
     @classmethod
-    def for_request(cls, provider: str, collection: str, asset: str, request: LayerRequest,
-                    dates: tuple[date, date] | None, **extra) -> CacheKey:
+    def for_request(
+        cls,
+        provider: str,
+        collection: str,
+        asset: str,
+        request: LayerRequest,
+        dates: tuple[date, date] | None,
+        **extra,
+    ) -> CacheKey:
         """The key of ``request`` for a provider (``extra``: endpoint, gsd, bands...)."""
         g = request.grid
         return cls(
-            provider=provider, collection=collection, asset=asset,
+            provider=provider,
+            collection=collection,
+            asset=asset,
             bbox=tuple(round(float(v), 6) for v in g.bounds),  # type: ignore[arg-type]
-            crs=str(g.crs), resolution=round(float(g.resolution), 9),
+            crs=str(g.crs),
+            resolution=round(float(g.resolution), 9),
             date_window=(dates[0].isoformat(), dates[1].isoformat()) if dates else None,
             extra={k: v for k, v in sorted(extra.items()) if v is not None},
         )
@@ -103,18 +113,45 @@ def write_cog(path: Path, raster: GeoRaster, tags: dict | None = None) -> None:
     """
     if raster.probabilities is not None:
         probs = np.asarray(raster.probabilities, dtype=np.float32)
-        with _tiled_writer(probs_path(path), probs.shape[0], np.float32, float("nan"), raster.crs,
-                           raster.transform, raster.shape, raster.band_names, None) as ds:
+        with _tiled_writer(
+            probs_path(path),
+            probs.shape[0],
+            np.float32,
+            float("nan"),
+            raster.crs,
+            raster.transform,
+            raster.shape,
+            raster.band_names,
+            None,
+        ) as ds:
             ds.write(probs)
     names = () if raster.probabilities is not None else raster.band_names
-    with _tiled_writer(path, raster.data.shape[0], raster.data.dtype, raster.nodata, raster.crs,
-                       raster.transform, raster.shape, names, tags) as ds:
+    with _tiled_writer(
+        path,
+        raster.data.shape[0],
+        raster.data.dtype,
+        raster.nodata,
+        raster.crs,
+        raster.transform,
+        raster.shape,
+        names,
+        tags,
+    ) as ds:
         ds.write(raster.data)
 
 
 @contextlib.contextmanager
-def _tiled_writer(path: Path, count: int, dtype, nodata, crs, transform, shape, band_names=(),
-                  tags: dict | None = None) -> Iterator[rasterio.io.DatasetWriter]:
+def _tiled_writer(
+    path: Path,
+    count: int,
+    dtype,
+    nodata,
+    crs,
+    transform,
+    shape,
+    band_names=(),
+    tags: dict | None = None,
+) -> Iterator[rasterio.io.DatasetWriter]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".tif", dir=path.parent, prefix=".tmp-")
     os.close(fd)
@@ -125,17 +162,36 @@ def _tiled_writer(path: Path, count: int, dtype, nodata, crs, transform, shape, 
         nd = float("nan")
     try:
         with rasterio.open(
-            tmp, "w", driver="GTiff", width=cols, height=rows, count=count, dtype=np.dtype(dtype).name,
-            crs=crs, transform=transform, nodata=nd, tiled=True, blockxsize=512, blockysize=512,
-            compress="deflate", BIGTIFF="IF_SAFER",
+            tmp,
+            "w",
+            driver="GTiff",
+            width=cols,
+            height=rows,
+            count=count,
+            dtype=np.dtype(dtype).name,
+            crs=crs,
+            transform=transform,
+            nodata=nd,
+            tiled=True,
+            blockxsize=512,
+            blockysize=512,
+            compress="deflate",
+            BIGTIFF="IF_SAFER",
         ) as ds:
             yield ds
             for i, name in enumerate(band_names, start=1):
                 ds.set_band_description(i, name)
             if tags:
                 ds.update_tags(**{k: json.dumps(v) for k, v in tags.items()})
-        rasterio.shutil.copy(tmp, cog_tmp, driver="COG", COMPRESS="DEFLATE", BLOCKSIZE=512,
-                             OVERVIEWS="NONE", BIGTIFF="IF_SAFER")
+        rasterio.shutil.copy(
+            tmp,
+            cog_tmp,
+            driver="COG",
+            COMPRESS="DEFLATE",
+            BLOCKSIZE=512,
+            OVERVIEWS="NONE",
+            BIGTIFF="IF_SAFER",
+        )
         os.replace(cog_tmp, path)
     finally:
         for p in (tmp, cog_tmp):
@@ -163,9 +219,15 @@ def read_cog(path: Path | str) -> GeoRaster:
             probabilities = ps.read()
             names = tuple(d or f"p{i}" for i, d in enumerate(ps.descriptions))
     return GeoRaster(
-        data=data, transform=transform, crs=crs, nodata=nodata,
-        scheme=tags.get("autoseg_scheme"), band_names=names, probabilities=probabilities,
-        coverage=tags.get("autoseg_coverage"), provenance=tags.get("autoseg_provenance") or {},
+        data=data,
+        transform=transform,
+        crs=crs,
+        nodata=nodata,
+        scheme=tags.get("autoseg_scheme"),
+        band_names=names,
+        probabilities=probabilities,
+        coverage=tags.get("autoseg_coverage"),
+        provenance=tags.get("autoseg_provenance") or {},
     )
 
 
@@ -177,8 +239,13 @@ class RasterCache:
 
     def path(self, key: CacheKey) -> Path:
         """Where the COG of ``key`` lives (whether or not it exists yet)."""
-        return (self.root / _safe(key.provider) / _safe(key.collection) / _safe(key.asset)
-                / f"{key.digest}.tif")
+        return (
+            self.root
+            / _safe(key.provider)
+            / _safe(key.collection)
+            / _safe(key.asset)
+            / f"{key.digest}.tif"
+        )
 
     def get(self, key: CacheKey) -> GeoRaster | None:
         """The cached layer of ``key``, or ``None``."""
@@ -197,27 +264,51 @@ class RasterCache:
         """Store a layer held in memory; return its path."""
         p = self.path(key)
         write_cog(p, raster, _tags(raster.scheme, raster.coverage, raster.provenance))
-        self._sidecar(key, {"scheme": raster.scheme, "coverage": raster.coverage,
-                            "band_names": list(raster.band_names), "provenance": raster.provenance})
+        self._sidecar(
+            key,
+            {
+                "scheme": raster.scheme,
+                "coverage": raster.coverage,
+                "band_names": list(raster.band_names),
+                "provenance": raster.provenance,
+            },
+        )
         return p
 
     @contextlib.contextmanager
-    def writer(self, key: CacheKey, grid: GridSpec, count: int, dtype, nodata,
-               band_names: tuple[str, ...] = (), scheme: str | None = None) -> Iterator[WindowWriter]:
+    def writer(
+        self,
+        key: CacheKey,
+        grid: GridSpec,
+        count: int,
+        dtype,
+        nodata,
+        band_names: tuple[str, ...] = (),
+        scheme: str | None = None,
+    ) -> Iterator[WindowWriter]:
         """Write a layer window by window; the entry appears only when the block exits cleanly.
 
         Yields a :class:`WindowWriter`; set its ``coverage`` / ``provenance`` before leaving.
         """
         p = self.path(key)
         ww = WindowWriter(grid=grid)
-        with _tiled_writer(p, count, dtype, nodata, grid.crs, grid.transform, grid.shape,
-                           band_names, None) as ds:
+        with _tiled_writer(
+            p, count, dtype, nodata, grid.crs, grid.transform, grid.shape, band_names, None
+        ) as ds:
             ww._ds = ds
             yield ww
-            ds.update_tags(**{k: json.dumps(v) for k, v in
-                              _tags(scheme, ww.coverage, ww.provenance).items()})
-        self._sidecar(key, {"scheme": scheme, "coverage": ww.coverage, "band_names": list(band_names),
-                            "provenance": ww.provenance})
+            ds.update_tags(
+                **{k: json.dumps(v) for k, v in _tags(scheme, ww.coverage, ww.provenance).items()}
+            )
+        self._sidecar(
+            key,
+            {
+                "scheme": scheme,
+                "coverage": ww.coverage,
+                "band_names": list(band_names),
+                "provenance": ww.provenance,
+            },
+        )
 
     def entries(self) -> list[dict]:
         """The sidecars of every cached layer (for inspection)."""
@@ -240,4 +331,8 @@ class WindowWriter:
 
 
 def _tags(scheme: str | None, coverage: float | None, provenance: dict) -> dict:
-    return {"autoseg_scheme": scheme, "autoseg_coverage": coverage, "autoseg_provenance": provenance}
+    return {
+        "autoseg_scheme": scheme,
+        "autoseg_coverage": coverage,
+        "autoseg_provenance": provenance,
+    }

@@ -27,15 +27,30 @@ import numpy as np
 
 from autoseg.sources.base import GeoRaster, GridSpec, LayerRequest
 from autoseg.sources.cache import CacheKey, RasterCache
-from autoseg.sources.retry import NoCoverageError, PermanentAcquisitionError, RetryPolicy, Where, call_with_retry
+from autoseg.sources.retry import (
+    NoCoverageError,
+    PermanentAcquisitionError,
+    RetryPolicy,
+    Where,
+    call_with_retry,
+)
 from autoseg.sources.stac import wgs84_bbox
 
 log = logging.getLogger(__name__)
 
 DYNAMIC_WORLD = "GOOGLE/DYNAMICWORLD/V1"
 #: Dynamic World's probability bands, in the order of the dynamic-world scheme's ids 0..8.
-PROB_BANDS = ("water", "trees", "grass", "flooded_vegetation", "crops", "shrub_and_scrub", "built",
-              "bare", "snow_and_ice")
+PROB_BANDS = (
+    "water",
+    "trees",
+    "grass",
+    "flooded_vegetation",
+    "crops",
+    "shrub_and_scrub",
+    "built",
+    "bare",
+    "snow_and_ice",
+)
 #: computePixels' documented limits: 48 MiB per response, 32768 pixels per side.
 MAX_REQUEST_BYTES = 48 * 1024 * 1024
 MAX_SIDE = 32768
@@ -49,19 +64,30 @@ class EarthEngineAuthError(PermanentAcquisitionError):
 
 def stored_credentials_path() -> Path:
     """Where ``earthengine authenticate`` stores the user's credentials."""
-    return Path(os.environ.get("EE_CREDENTIALS_PATH", Path.home() / ".config" / "earthengine" / "credentials"))
+    return Path(
+        os.environ.get(
+            "EE_CREDENTIALS_PATH", Path.home() / ".config" / "earthengine" / "credentials"
+        )
+    )
 
 
-def plan_tiles(grid: GridSpec, bytes_per_pixel: int, tile_size: int | None = None,
-               max_bytes: int = MAX_REQUEST_BYTES) -> list[tuple[int, int, int, int]]:
+def plan_tiles(
+    grid: GridSpec,
+    bytes_per_pixel: int,
+    tile_size: int | None = None,
+    max_bytes: int = MAX_REQUEST_BYTES,
+) -> list[tuple[int, int, int, int]]:
     """Split the grid into ``(row_off, col_off, rows, cols)`` tiles each under the request cap."""
     side = int(math.floor(math.sqrt(max_bytes / bytes_per_pixel)))
     side = min(side, MAX_SIDE, tile_size or MAX_SIDE)
     if side < 1:
         raise ValueError(f"tile_size must be >= 1, got {tile_size}")
     rows, cols = grid.shape
-    return [(r, c, min(side, rows - r), min(side, cols - c))
-            for r in range(0, rows, side) for c in range(0, cols, side)]
+    return [
+        (r, c, min(side, rows - r), min(side, cols - c))
+        for r in range(0, rows, side)
+        for c in range(0, cols, side)
+    ]
 
 
 class EarthEngineSource:
@@ -80,10 +106,18 @@ class EarthEngineSource:
 
     name = "earth-engine"
 
-    def __init__(self, collection: str = DYNAMIC_WORLD, *, project: str | None = None,
-                 service_account_key: str | Path | None = None, dates: tuple[date, date] | None = None,
-                 tile_size: int | None = 1024, max_concurrent: int = 4, retry: RetryPolicy | None = None,
-                 cache: RasterCache | None = None):
+    def __init__(
+        self,
+        collection: str = DYNAMIC_WORLD,
+        *,
+        project: str | None = None,
+        service_account_key: str | Path | None = None,
+        dates: tuple[date, date] | None = None,
+        tile_size: int | None = 1024,
+        max_concurrent: int = 4,
+        retry: RetryPolicy | None = None,
+        cache: RasterCache | None = None,
+    ):
         self.collection = collection
         self.project = project or os.environ.get("EE_PROJECT")
         self.service_account_key = service_account_key
@@ -96,8 +130,11 @@ class EarthEngineSource:
 
     # -- authentication
     def _key_file(self) -> Path | None:
-        for v in (self.service_account_key, os.environ.get("EE_SERVICE_ACCOUNT_KEY"),
-                  os.environ.get("GOOGLE_APPLICATION_CREDENTIALS")):
+        for v in (
+            self.service_account_key,
+            os.environ.get("EE_SERVICE_ACCOUNT_KEY"),
+            os.environ.get("GOOGLE_APPLICATION_CREDENTIALS"),
+        ):
             if v:
                 return Path(v).expanduser()
         return None
@@ -109,10 +146,12 @@ class EarthEngineSource:
         if ee.data.is_initialized():
             return
         key = self._key_file()
-        how = ("authenticate: `earthengine authenticate` (stores user credentials), or give a "
-               "service-account key file as `service_account_key:` in campaign.yaml or "
-               "EE_SERVICE_ACCOUNT_KEY / GOOGLE_APPLICATION_CREDENTIALS, and a Cloud project as "
-               "`project:` or EE_PROJECT")
+        how = (
+            "authenticate: `earthengine authenticate` (stores user credentials), or give a "
+            "service-account key file as `service_account_key:` in campaign.yaml or "
+            "EE_SERVICE_ACCOUNT_KEY / GOOGLE_APPLICATION_CREDENTIALS, and a Cloud project as "
+            "`project:` or EE_PROJECT"
+        )
         if key is not None:
             if not key.is_file():
                 raise EarthEngineAuthError(f"Earth Engine key file {key} does not exist; {how}")
@@ -121,14 +160,16 @@ class EarthEngineSource:
             except (ValueError, KeyError):
                 raise EarthEngineAuthError(
                     f"Earth Engine key file {key} is not a service-account JSON key (no client_email); "
-                    f"download one from the Cloud console; {how}") from None
+                    f"download one from the Cloud console; {how}"
+                ) from None
             try:
                 creds = ee.ServiceAccountCredentials(email, key_file=str(key))
                 ee.Initialize(creds, project=self.project)
             except Exception as e:  # noqa: BLE001 - re-raised without key material
                 raise EarthEngineAuthError(
                     f"Earth Engine rejected the service account {email} (key {key}): "
-                    f"{type(e).__name__}: {str(e)[:200]}; {how}") from None
+                    f"{type(e).__name__}: {str(e)[:200]}; {how}"
+                ) from None
             return
         if not stored_credentials_path().is_file():
             raise EarthEngineAuthError(f"no Earth Engine credentials found; {how}")
@@ -137,14 +178,17 @@ class EarthEngineSource:
         except Exception as e:  # noqa: BLE001
             raise EarthEngineAuthError(
                 f"Earth Engine initialisation with the stored user credentials failed: "
-                f"{type(e).__name__}: {str(e)[:200]}; {how}") from None
+                f"{type(e).__name__}: {str(e)[:200]}; {how}"
+            ) from None
 
     # -- the expression
     def _dates(self, request: LayerRequest) -> tuple[date, date]:
         d = request.date_window or self.dates
         if d is None:
-            raise ValueError("earth-engine needs a date window: give `dates: [start, end]` in the "
-                             "source options (the pipeline defaults it around the first frame)")
+            raise ValueError(
+                "earth-engine needs a date window: give `dates: [start, end]` in the "
+                "source options (the pipeline defaults it around the first frame)"
+            )
         return d
 
     def image(self, request: LayerRequest):
@@ -154,28 +198,49 @@ class EarthEngineSource:
         start, end = self._dates(request)
         west, south, east, north = wgs84_bbox(request.grid)
         region = ee.Geometry.Rectangle([west, south, east, north], "EPSG:4326", False)
-        col = (ee.ImageCollection(self.collection).filterBounds(region)
-               .filterDate(start.isoformat(), (end + timedelta(days=1)).isoformat()))
-        label = col.select("label").reduce(ee.Reducer.mode()).rename("label").unmask(LABEL_NODATA).toUint8()
+        col = (
+            ee.ImageCollection(self.collection)
+            .filterBounds(region)
+            .filterDate(start.isoformat(), (end + timedelta(days=1)).isoformat())
+        )
+        label = (
+            col.select("label")
+            .reduce(ee.Reducer.mode())
+            .rename("label")
+            .unmask(LABEL_NODATA)
+            .toUint8()
+        )
         probs = col.select(list(PROB_BANDS)).mean().unmask(PROB_NODATA).toFloat()
         return label.addBands(probs)
 
     @staticmethod
     def grid_params(grid: GridSpec, row_off: int, col_off: int, rows: int, cols: int) -> dict:
-        """computePixels' ``grid`` for one tile of ``grid``."""
+        """ComputePixels' ``grid`` for one tile of ``grid``."""
         t = grid.transform
         return {
             "dimensions": {"width": cols, "height": rows},
-            "affineTransform": {"scaleX": t.a, "shearX": t.b, "translateX": t.c + col_off * t.a,
-                                "shearY": t.d, "scaleY": t.e, "translateY": t.f + row_off * t.e},
+            "affineTransform": {
+                "scaleX": t.a,
+                "shearX": t.b,
+                "translateX": t.c + col_off * t.a,
+                "shearY": t.d,
+                "scaleY": t.e,
+                "translateY": t.f + row_off * t.e,
+            },
             "crsCode": grid.crs,
         }
 
     # -- cache
     def cache_parts(self, request: LayerRequest) -> CacheKey:
         """The full cache key of ``request``."""
-        return CacheKey.for_request(self.name, self.collection, "label+probabilities", request,
-                                    self._dates(request), composite="mode-label,mean-probabilities")
+        return CacheKey.for_request(
+            self.name,
+            self.collection,
+            "label+probabilities",
+            request,
+            self._dates(request),
+            composite="mode-label,mean-probabilities",
+        )
 
     def cache_key(self, request: LayerRequest) -> str:
         """A stable string identifying the request's result."""
@@ -185,7 +250,9 @@ class EarthEngineSource:
     def read(self, request: LayerRequest) -> GeoRaster:
         """The composite on exactly ``request.grid``: label (uint8, 255 nodata) + probabilities."""
         if request.kind != "landcover":
-            raise ValueError(f"earth-engine serves land cover ({self.collection}), not {request.kind!r}")
+            raise ValueError(
+                f"earth-engine serves land cover ({self.collection}), not {request.kind!r}"
+            )
         key = self.cache_parts(request)
         if self.cache is not None:
             hit = self.cache.get(key)
@@ -196,8 +263,13 @@ class EarthEngineSource:
         self.initialize()
         ee.data.setMaxRetries(0)  # the retry layer below is the only one
         dates = self._dates(request)
-        where = Where(self.name, self.collection, tuple(round(v, 6) for v in wgs84_bbox(request.grid)),
-                      "WGS84 lon/lat", (dates[0].isoformat(), dates[1].isoformat()))
+        where = Where(
+            self.name,
+            self.collection,
+            tuple(round(v, 6) for v in wgs84_bbox(request.grid)),
+            "WGS84 lon/lat",
+            (dates[0].isoformat(), dates[1].isoformat()),
+        )
         image = self.image(request)
         grid = request.grid
         tiles = plan_tiles(grid, 1 + 4 * len(PROB_BANDS), self.tile_size)
@@ -208,18 +280,27 @@ class EarthEngineSource:
 
         def fetch(tile: tuple[int, int, int, int]) -> None:
             r, c, h, w = tile
-            params = {"expression": image, "fileFormat": "NUMPY_NDARRAY",
-                      "grid": self.grid_params(grid, r, c, h, w), "bandIds": bands}
-            arr = call_with_retry(lambda: ee.data.computePixels(params), where, self.retry,
-                                  what=f"computePixels tile at row {r}, col {c}")
+            params = {
+                "expression": image,
+                "fileFormat": "NUMPY_NDARRAY",
+                "grid": self.grid_params(grid, r, c, h, w),
+                "bandIds": bands,
+            }
+            arr = call_with_retry(
+                lambda: ee.data.computePixels(params),
+                where,
+                self.retry,
+                what=f"computePixels tile at row {r}, col {c}",
+            )
             if arr.shape != (h, w):
                 raise PermanentAcquisitionError(
-                    f"computePixels answered a {arr.shape} tile for a {(h, w)} request ({where})")
-            label[0, r:r + h, c:c + w] = arr["label"]
+                    f"computePixels answered a {arr.shape} tile for a {(h, w)} request ({where})"
+                )
+            label[0, r : r + h, c : c + w] = arr["label"]
             for k, b in enumerate(PROB_BANDS):
                 p = arr[b].astype(np.float32)
                 p[p < 0] = np.nan
-                probs[k, r:r + h, c:c + w] = p
+                probs[k, r : r + h, c : c + w] = p
 
         with ThreadPoolExecutor(min(self.max_concurrent, len(tiles))) as pool:
             list(pool.map(fetch, tiles))
@@ -227,15 +308,28 @@ class EarthEngineSource:
         label[0][np.isnan(probs).all(axis=0) & (label[0] == 0)] = LABEL_NODATA
         coverage = float((label[0] != LABEL_NODATA).mean())
         if coverage == 0.0:
-            raise NoCoverageError(f"no Dynamic World images for {where}: widen the date window", 0.0)
+            raise NoCoverageError(
+                f"no Dynamic World images for {where}: widen the date window", 0.0
+            )
         if coverage < 1.0:
             log.warning("%s covers %.1f%% of the area; the rest is nodata", where, 100 * coverage)
         raster = GeoRaster(
-            data=label, transform=grid.transform, crs=grid.crs, nodata=LABEL_NODATA, scheme="dynamic-world",
-            band_names=PROB_BANDS, probabilities=probs, coverage=coverage,
-            provenance={"provider": self.name, "collection": self.collection, "dates": list(where.dates or []),
-                        "composite": "mode(label), mean(probabilities)", "tiles": len(tiles),
-                        "acquired": datetime.now(UTC).isoformat(timespec="seconds")},
+            data=label,
+            transform=grid.transform,
+            crs=grid.crs,
+            nodata=LABEL_NODATA,
+            scheme="dynamic-world",
+            band_names=PROB_BANDS,
+            probabilities=probs,
+            coverage=coverage,
+            provenance={
+                "provider": self.name,
+                "collection": self.collection,
+                "dates": list(where.dates or []),
+                "composite": "mode(label), mean(probabilities)",
+                "tiles": len(tiles),
+                "acquired": datetime.now(UTC).isoformat(timespec="seconds"),
+            },
         )
         if self.cache is not None:
             self.cache.put(key, raster)

@@ -43,7 +43,9 @@ class RetryOptions(_Options):
 
     def policy(self, timeout_s: float = 30.0) -> RetryPolicy:
         """The policy object."""
-        return RetryPolicy(self.attempts, self.base_delay_s, self.max_delay_s, self.jitter, timeout_s)
+        return RetryPolicy(
+            self.attempts, self.base_delay_s, self.max_delay_s, self.jitter, timeout_s
+        )
 
 
 class _Cached(_Options):
@@ -105,11 +107,13 @@ class PlanetaryComputerOptions(_Cached):
         if info is None and (self.asset is None or self.kind is None):
             raise ValueError(
                 f"collection {self.collection!r} is not one autoseg knows ({sorted(COLLECTIONS)}); "
-                "for another collection give `asset:` and `kind:` (landcover | elevation | imagery)")
+                "for another collection give `asset:` and `kind:` (landcover | elevation | imagery)"
+            )
         if info is not None and self.scheme and info.scheme and self.scheme != info.scheme:
             raise ValueError(
                 f"collection {self.collection!r} holds {info.scheme!r} classes, not {self.scheme!r}: "
-                f"drop `scheme:` or set it to {info.scheme!r}")
+                f"drop `scheme:` or set it to {info.scheme!r}"
+            )
         if info is not None and self.gsd is not None and info.gsd and self.gsd not in info.gsd:
             raise ValueError(f"{self.collection} has gsd {list(info.gsd)}, not {self.gsd:g}")
         return self
@@ -158,7 +162,9 @@ def validate_options(provider: str, **options: Any) -> _Options:
     """Validate one layer's options for ``provider`` (raises :class:`SourceOptionsError`)."""
     model = OPTION_MODELS.get(provider)
     if model is None:
-        raise SourceOptionsError(f"sources: unknown provider {provider!r}; use one of {list(PROVIDERS)}")
+        raise SourceOptionsError(
+            f"sources: unknown provider {provider!r}; use one of {list(PROVIDERS)}"
+        )
     try:
         return model(**options)
     except ValidationError as e:
@@ -176,17 +182,34 @@ def open_source(provider: str, **options: Any) -> RasterSource:
         from autoseg.sources.stac import PlanetaryComputerSource
 
         return PlanetaryComputerSource(
-            opts.collection, asset=opts.asset, url=opts.url, kind=opts.kind, scheme=opts.scheme,
-            gsd=opts.gsd, nodata=opts.nodata, dates=opts.dates, sign=opts.sign, sas_url=opts.sas_url,
-            chunk=opts.chunk, concurrency=opts.concurrency, min_coverage=opts.min_coverage,
-            retry=opts.retries.policy(opts.timeout_s), timeout_s=opts.timeout_s,
-            cache=opts.raster_cache(), max_items=opts.max_items,
+            opts.collection,
+            asset=opts.asset,
+            url=opts.url,
+            kind=opts.kind,
+            scheme=opts.scheme,
+            gsd=opts.gsd,
+            nodata=opts.nodata,
+            dates=opts.dates,
+            sign=opts.sign,
+            sas_url=opts.sas_url,
+            chunk=opts.chunk,
+            concurrency=opts.concurrency,
+            min_coverage=opts.min_coverage,
+            retry=opts.retries.policy(opts.timeout_s),
+            timeout_s=opts.timeout_s,
+            cache=opts.raster_cache(),
+            max_items=opts.max_items,
         )
     assert isinstance(opts, EarthEngineOptions)
     from autoseg.sources.earthengine import EarthEngineSource
 
     return EarthEngineSource(
-        opts.collection, project=opts.project, service_account_key=opts.service_account_key,
-        dates=opts.dates, tile_size=opts.tile_size, max_concurrent=opts.max_concurrent,
-        retry=opts.retries.policy(), cache=opts.raster_cache(),
+        opts.collection,
+        project=opts.project,
+        service_account_key=opts.service_account_key,
+        dates=opts.dates,
+        tile_size=opts.tile_size,
+        max_concurrent=opts.max_concurrent,
+        retry=opts.retries.policy(),
+        cache=opts.raster_cache(),
     )

@@ -102,7 +102,9 @@ class RetryPolicy:
         return d * (1.0 - self.jitter * r)
 
 
-_STATUS_RE = re.compile(r"(?:HTTP (?:response )?code|status(?: code)?|HTTP error|HttpError)\D{0,4}(\d{3})", re.I)
+_STATUS_RE = re.compile(
+    r"(?:HTTP (?:response )?code|status(?: code)?|HTTP error|HttpError)\D{0,4}(\d{3})", re.I
+)
 _TRANSIENT_TEXT = re.compile(
     r"timed? ?out|timeout|connection (?:reset|refused|aborted)|reset by peer|couldn't connect|"
     r"could not connect|failed to connect|temporarily unavailable|too many requests|quota|"
@@ -110,7 +112,9 @@ _TRANSIENT_TEXT = re.compile(
     r"remote end closed|broken pipe|empty reply|transfer closed|recv failure",
     re.I,
 )
-_PERMANENT_TEXT = re.compile(r"not found|forbidden|unauthori[sz]ed|permission denied|access denied", re.I)
+_PERMANENT_TEXT = re.compile(
+    r"not found|forbidden|unauthori[sz]ed|permission denied|access denied", re.I
+)
 
 
 def http_status(exc: BaseException) -> int | None:
@@ -221,8 +225,16 @@ def call_with_retry(
         ra = _retry_after(last)
         if ra is not None:
             d = min(policy.max_delay_s, max(d, ra))
-        log.warning("%s for %s failed (%s: %s); retry %d/%d in %.2f s", what, where,
-                    type(last).__name__, str(last)[:200], attempt + 1, policy.attempts - 1, d)
+        log.warning(
+            "%s for %s failed (%s: %s); retry %d/%d in %.2f s",
+            what,
+            where,
+            type(last).__name__,
+            str(last)[:200],
+            attempt + 1,
+            policy.attempts - 1,
+            d,
+        )
         if on_retry is not None:
             on_retry(attempt, last, d)
         sleep(d)

@@ -90,7 +90,9 @@ def clear_gdal_http_cache() -> bool:
     if _GDAL is None:
         import rasterio
 
-        found = glob.glob(os.path.join(os.path.dirname(rasterio.__path__[0]), "rasterio.libs", "libgdal*"))
+        found = glob.glob(
+            os.path.join(os.path.dirname(rasterio.__path__[0]), "rasterio.libs", "libgdal*")
+        )
         path = found[0] if found else ctypes.util.find_library("gdal")
         if not path:
             return False
@@ -122,8 +124,13 @@ class SasSigner:
         timeout_s: timeout of one token request.
     """
 
-    def __init__(self, sas_url: str | None = None, mode: str = "auto", policy: RetryPolicy | None = None,
-                 timeout_s: float = 15.0):
+    def __init__(
+        self,
+        sas_url: str | None = None,
+        mode: str = "auto",
+        policy: RetryPolicy | None = None,
+        timeout_s: float = 15.0,
+    ):
         self.sas_url = (sas_url or os.environ.get("PC_SDK_SAS_URL") or PC_SAS_URL).rstrip("/")
         self.mode = mode
         self.policy = policy or RetryPolicy()
@@ -166,7 +173,9 @@ class SasSigner:
             r.raise_for_status()
             return SASToken(**r.json())
 
-        where = Where("planetary-computer", f"SAS token for {account}/{container}", url=self.sas_url)
+        where = Where(
+            "planetary-computer", f"SAS token for {account}/{container}", url=self.sas_url
+        )
         tok = call_with_retry(fetch, where, self.policy, what="SAS token request")
         with self._lock:
             self._tokens[(account, container)] = tok
@@ -265,19 +274,38 @@ class PlanetaryComputerSource:
     def _gsd(self, request: LayerRequest) -> float | None:
         gsd = request.options.get("gsd", self.gsd)
         if gsd is None and self.info.gsd:
-            gsd = min(self.info.gsd) if request.grid.resolution < max(self.info.gsd) else max(self.info.gsd)
+            gsd = (
+                min(self.info.gsd)
+                if request.grid.resolution < max(self.info.gsd)
+                else max(self.info.gsd)
+            )
         return float(gsd) if gsd is not None else None
 
     def _where(self, request: LayerRequest) -> Where:
         d = self._dates(request)
-        return Where(self.name, self.collection, tuple(round(v, 6) for v in wgs84_bbox(request.grid)),
-                     "WGS84 lon/lat", (d[0].isoformat(), d[1].isoformat()) if d else None, self.url)
+        return Where(
+            self.name,
+            self.collection,
+            tuple(round(v, 6) for v in wgs84_bbox(request.grid)),
+            "WGS84 lon/lat",
+            (d[0].isoformat(), d[1].isoformat()) if d else None,
+            self.url,
+        )
 
     def cache_parts(self, request: LayerRequest) -> CacheKey:
         """The full cache key of ``request``."""
-        return CacheKey.for_request(self.name, self.collection, self.asset, request, self._dates(request),
-                                    url=self.url, gsd=self._gsd(request), kind=request.kind,
-                                    bands=request.options.get("bands"), scheme=self.scheme)
+        return CacheKey.for_request(
+            self.name,
+            self.collection,
+            self.asset,
+            request,
+            self._dates(request),
+            url=self.url,
+            gsd=self._gsd(request),
+            kind=request.kind,
+            bands=request.options.get("bands"),
+            scheme=self.scheme,
+        )
 
     def cache_key(self, request: LayerRequest) -> str:
         """A stable string identifying the request's result."""
@@ -298,24 +326,35 @@ class PlanetaryComputerSource:
             client = Client.open(self.url, stac_io=io)
             kw: dict = {}
             if dates:
-                kw["datetime"] = f"{dates[0].isoformat()}T00:00:00Z/{dates[1].isoformat()}T23:59:59Z"
+                kw["datetime"] = (
+                    f"{dates[0].isoformat()}T00:00:00Z/{dates[1].isoformat()}T23:59:59Z"
+                )
             if gsd is not None:
                 kw["query"] = {"gsd": {"eq": gsd}}
-            s = client.search(collections=[self.collection], bbox=where.bbox, max_items=self.max_items,
-                              limit=min(100, self.max_items), **kw)
+            s = client.search(
+                collections=[self.collection],
+                bbox=where.bbox,
+                max_items=self.max_items,
+                limit=min(100, self.max_items),
+                **kw,
+            )
             return list(s.items())
 
         items = call_with_retry(run, where, self.retry, what="STAC search")
         if not items:
             raise NoCoverageError(
-                f"no items for {where}" + (f" with gsd {gsd:g}" if gsd is not None else "")
+                f"no items for {where}"
+                + (f" with gsd {gsd:g}" if gsd is not None else "")
                 + ": widen the date window (`dates:`), check the collection name, or use another "
-                "provider for this area", 0.0)
+                "provider for this area",
+                0.0,
+            )
         missing = [it.id for it in items if self.asset not in it.assets]
         if missing:
             raise PermanentAcquisitionError(
                 f"items {missing[:5]} of {where} have no asset {self.asset!r} "
-                f"(they have {sorted(items[0].assets)}): set `asset:` to one of those")
+                f"(they have {sorted(items[0].assets)}): set `asset:` to one of those"
+            )
         items.sort(key=_item_sort_key, reverse=True)
         return items
 
@@ -337,15 +376,28 @@ class PlanetaryComputerSource:
         rows, cols = grid.shape
         gbox = GeoBox((rows, cols), grid.transform, grid.crs)
         src_nodata = self._src_nodata(items)
-        cfg = {self.collection: {"assets": {self.asset: {"nodata": src_nodata}}}} if src_nodata is not None else {}
-        odc.stac.configure_rio(cloud_defaults=True, GDAL_HTTP_MAX_RETRY="0",
-                               GDAL_HTTP_TIMEOUT=str(int(self.timeout_s)),
-                               GDAL_HTTP_CONNECTTIMEOUT=str(int(min(self.timeout_s, 10))))
+        cfg = (
+            {self.collection: {"assets": {self.asset: {"nodata": src_nodata}}}}
+            if src_nodata is not None
+            else {}
+        )
+        odc.stac.configure_rio(
+            cloud_defaults=True,
+            GDAL_HTTP_MAX_RETRY="0",
+            GDAL_HTTP_TIMEOUT=str(int(self.timeout_s)),
+            GDAL_HTTP_CONNECTTIMEOUT=str(int(min(self.timeout_s, 10))),
+        )
         ds = odc.stac.load(
-            items, bands=[self.asset], geobox=gbox, groupby=lambda *_: "mosaic",
+            items,
+            bands=[self.asset],
+            geobox=gbox,
+            groupby=lambda *_: "mosaic",
             resampling=request.options.get("resampling", RESAMPLING[request.kind]),
-            chunks={"x": self.chunk, "y": self.chunk}, patch_url=self.signer, stac_cfg=cfg,
-            preserve_original_order=True, fail_on_error=True,
+            chunks={"x": self.chunk, "y": self.chunk},
+            patch_url=self.signer,
+            stac_cfg=cfg,
+            preserve_original_order=True,
+            fail_on_error=True,
         )
         names = [v for v in ds.data_vars]
         arrays = [ds[v].isel(time=0) for v in names]
@@ -362,7 +414,8 @@ class PlanetaryComputerSource:
             raise ValueError(
                 f"collection {self.collection!r} holds {self.kind} layers, but the campaign asks "
                 f"for {request.kind!r} from it; pick a {request.kind} collection "
-                f"({[c for c, i in COLLECTIONS.items() if i.kind == request.kind]})")
+                f"({[c for c, i in COLLECTIONS.items() if i.kind == request.kind]})"
+            )
         key = self.cache_parts(request)
         if self.cache is not None:
             hit = self.cache.get(key)
@@ -376,13 +429,30 @@ class PlanetaryComputerSource:
         out_dtype = np.uint8 if request.kind == "landcover" else np.float32
         out_nodata = LANDCOVER_NODATA if request.kind == "landcover" else float("nan")
         nb = da.shape[0]
-        provenance = {"provider": self.name, "collection": self.collection, "asset": self.asset,
-                      "url": self.url, "items": self.last_items[:200], "dates": list(where.dates or []),
-                      "acquired": datetime.now(UTC).isoformat(timespec="seconds")}
-        band_names = tuple(self.info.bands) if request.kind == "imagery" and len(self.info.bands) == nb else ()
+        provenance = {
+            "provider": self.name,
+            "collection": self.collection,
+            "asset": self.asset,
+            "url": self.url,
+            "items": self.last_items[:200],
+            "dates": list(where.dates or []),
+            "acquired": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+        band_names = (
+            tuple(self.info.bands)
+            if request.kind == "imagery" and len(self.info.bands) == nb
+            else ()
+        )
         if self.cache is not None:
-            with self.cache.writer(key, request.grid, nb, out_dtype, out_nodata, band_names,
-                                   self.scheme if request.kind == "landcover" else None) as w:
+            with self.cache.writer(
+                key,
+                request.grid,
+                nb,
+                out_dtype,
+                out_nodata,
+                band_names,
+                self.scheme if request.kind == "landcover" else None,
+            ) as w:
                 coverage = self._compute(da, request, where, w.write)
                 self._check_coverage(coverage, where)
                 w.coverage, w.provenance = coverage, provenance
@@ -391,25 +461,34 @@ class PlanetaryComputerSource:
         buf = np.empty((nb, rows, cols), out_dtype)
 
         def put(block: np.ndarray, r: int, c: int) -> None:
-            buf[:, r:r + block.shape[1], c:c + block.shape[2]] = block
+            buf[:, r : r + block.shape[1], c : c + block.shape[2]] = block
 
         coverage = self._compute(da, request, where, put)
         self._check_coverage(coverage, where)
-        return GeoRaster(data=buf, transform=request.grid.transform, crs=request.grid.crs,
-                         nodata=out_nodata, scheme=self.scheme if request.kind == "landcover" else None,
-                         band_names=band_names, coverage=coverage, provenance=provenance)
+        return GeoRaster(
+            data=buf,
+            transform=request.grid.transform,
+            crs=request.grid.crs,
+            nodata=out_nodata,
+            scheme=self.scheme if request.kind == "landcover" else None,
+            band_names=band_names,
+            coverage=coverage,
+            provenance=provenance,
+        )
 
     def _check_coverage(self, coverage: float, where: Where) -> None:
         if coverage == 0.0 or coverage < self.min_coverage:
             raise NoCoverageError(
                 f"{where}: items found ({len(self.last_items)}) but they cover only "
                 f"{100 * coverage:.1f}% of the area (min_coverage {100 * self.min_coverage:.0f}%)",
-                coverage)
+                coverage,
+            )
         if coverage < 1.0:
             log.warning("%s covers %.1f%% of the area; the rest is nodata", where, 100 * coverage)
 
-    def _compute(self, da, request: LayerRequest, where: Where,
-                 put: Callable[[np.ndarray, int, int], None]) -> float:
+    def _compute(
+        self, da, request: LayerRequest, where: Where, put: Callable[[np.ndarray, int, int], None]
+    ) -> float:
         src_nodata = da.attrs.get("src_nodata")
         arr = da.data  # dask (bands, rows, cols)
         row_edges = np.concatenate([[0], np.cumsum(arr.chunks[1])])
@@ -419,16 +498,24 @@ class PlanetaryComputerSource:
 
         def one(i: int, j: int) -> tuple[np.ndarray, int, int, int]:
             block = arr.blocks[:, i, j]
-            raw = call_with_retry(lambda: np.asarray(block.compute(scheduler="synchronous")), where,
-                                  self.retry, what=f"read window {i},{j} of {n_blocks}",
-                                  on_retry=lambda *_: clear_gdal_http_cache())
+            raw = call_with_retry(
+                lambda: np.asarray(block.compute(scheduler="synchronous")),
+                where,
+                self.retry,
+                what=f"read window {i},{j} of {n_blocks}",
+                on_retry=lambda *_: clear_gdal_http_cache(),
+            )
             if kind == "landcover":
-                valid = np.ones(raw.shape[1:], bool) if src_nodata is None else (raw[0] != src_nodata)
+                valid = (
+                    np.ones(raw.shape[1:], bool) if src_nodata is None else (raw[0] != src_nodata)
+                )
                 out = raw.astype(np.uint8)
                 out[:, ~valid] = LANDCOVER_NODATA
             else:
                 out = raw.astype(np.float32)
-                if src_nodata is not None and not (isinstance(src_nodata, float) and np.isnan(src_nodata)):
+                if src_nodata is not None and not (
+                    isinstance(src_nodata, float) and np.isnan(src_nodata)
+                ):
                     out[raw == src_nodata] = np.nan
                 valid = ~np.isnan(out).all(axis=0)
             return out, int(row_edges[i]), int(col_edges[j]), int(valid.sum())

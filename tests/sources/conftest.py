@@ -23,7 +23,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _load_stac_server():
-    spec = importlib.util.spec_from_file_location("stac_server", ROOT / "scripts" / "stac_server.py")
+    spec = importlib.util.spec_from_file_location(
+        "stac_server", ROOT / "scripts" / "stac_server.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     sys.modules["stac_server"] = mod
     spec.loader.exec_module(mod)
@@ -38,15 +40,31 @@ DEM = "3dep-seamless"
 
 def write_cog(path: Path, arr: np.ndarray, crs: str, transform, nodata) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    with rasterio.open(path, "w", driver="COG", width=arr.shape[1], height=arr.shape[0], count=1,
-                       dtype=arr.dtype, crs=crs, transform=transform, nodata=nodata, blocksize=256,
-                       compress="deflate") as ds:
+    with rasterio.open(
+        path,
+        "w",
+        driver="COG",
+        width=arr.shape[1],
+        height=arr.shape[0],
+        count=1,
+        dtype=arr.dtype,
+        crs=crs,
+        transform=transform,
+        nodata=nodata,
+        blocksize=256,
+        compress="deflate",
+    ) as ds:
         ds.write(arr, 1)
 
 
 def dem_truth(lon: np.ndarray, lat: np.ndarray) -> np.ndarray:
     """The generated terrain: smooth, in metres, a function of lon/lat (what 3DEP tiles sample)."""
-    return 400.0 + 900.0 * (lon - 12.0) + 1500.0 * (lat - 48.2) + 30.0 * np.sin(40.0 * lon) * np.cos(30.0 * lat)
+    return (
+        400.0
+        + 900.0 * (lon - 12.0)
+        + 1500.0 * (lat - 48.2)
+        + 30.0 * np.sin(40.0 * lon) * np.cos(30.0 * lat)
+    )
 
 
 @dataclass
@@ -72,24 +90,45 @@ def build_area(root: Path, cog_url: str) -> Area:
     cols = np.arange(n_c)
     a[:] = np.array([1, 2, 5, 7], np.uint8)[(cols // 75) % 4][None, :]
     a[:50, :80] = 0  # product nodata in a corner
-    write_cog(root / "pcstore/io-lulc/2023/A.tif", a, "EPSG:32632", from_origin(ax0, ay0, 10, 10), 0)
+    write_cog(
+        root / "pcstore/io-lulc/2023/A.tif", a, "EPSG:32632", from_origin(ax0, ay0, 10, 10), 0
+    )
     old = np.full((n_r, n_c), 11, np.uint8)
-    write_cog(root / "pcstore/io-lulc/2020/A.tif", old, "EPSG:32632", from_origin(ax0, ay0, 10, 10), 0)
+    write_cog(
+        root / "pcstore/io-lulc/2020/A.tif", old, "EPSG:32632", from_origin(ax0, ay0, 10, 10), 0
+    )
     # tile B: zone 33, its west edge on A's east edge (at A's mid height)
     bx0, by_mid = t32_33.transform(ax0 + n_c * 10, ay0 - n_r * 5)
     bx0 = float(np.floor(bx0 / 10) * 10)
     by0 = float(np.ceil((by_mid + n_r * 5) / 10) * 10)
     b = np.full((n_r, n_c), 8, np.uint8)
     b[:, ::97] = 4
-    write_cog(root / "pcstore/io-lulc/2023/B.tif", b, "EPSG:32633", from_origin(bx0, by0, 10, 10), 0)
+    write_cog(
+        root / "pcstore/io-lulc/2023/B.tif", b, "EPSG:32633", from_origin(bx0, by0, 10, 10), 0
+    )
     area.seam_x33, area.y_top = bx0, by0
-    area.tiles = {"A": root / "pcstore/io-lulc/2023/A.tif", "B": root / "pcstore/io-lulc/2023/B.tif",
-                  "A2020": root / "pcstore/io-lulc/2020/A.tif"}
-    for name, rel, year in [("A", "2023/A.tif", 2023), ("B", "2023/B.tif", 2023), ("A", "2020/A.tif", 2020)]:
-        area.items.append(stac_server.cog_item(
-            root / "pcstore/io-lulc" / rel, f"{cog_url}/pcstore/io-lulc/{rel}", LULC, "data",
-            f"{name}-{year}", f"{year}-01-01T00:00:00Z",
-            start_end=(f"{year}-01-01T00:00:00Z", f"{year}-12-31T23:59:59Z"), properties={"gsd": 10}))
+    area.tiles = {
+        "A": root / "pcstore/io-lulc/2023/A.tif",
+        "B": root / "pcstore/io-lulc/2023/B.tif",
+        "A2020": root / "pcstore/io-lulc/2020/A.tif",
+    }
+    for name, rel, year in [
+        ("A", "2023/A.tif", 2023),
+        ("B", "2023/B.tif", 2023),
+        ("A", "2020/A.tif", 2020),
+    ]:
+        area.items.append(
+            stac_server.cog_item(
+                root / "pcstore/io-lulc" / rel,
+                f"{cog_url}/pcstore/io-lulc/{rel}",
+                LULC,
+                "data",
+                f"{name}-{year}",
+                f"{year}-01-01T00:00:00Z",
+                start_end=(f"{year}-01-01T00:00:00Z", f"{year}-12-31T23:59:59Z"),
+                properties={"gsd": 10},
+            )
+        )
     # DEM: geographic tiles (3DEP's are NAD83 lon/lat), 1/3 arc-second and 1 arc-second
     for gsd, step, value_offset in [(10, 1 / 10800, 0.0), (30, 1 / 3600, 5000.0)]:
         lon0, lat0 = 11.88, 48.25
@@ -102,12 +141,23 @@ def build_area(root: Path, cog_url: str) -> Area:
         rel = f"public/3dep/n48e011_{gsd}m.tif"
         write_cog(root / rel, z, "EPSG:4326", from_origin(lon0, lat0, step, step), -9999.0)
         area.tiles[f"dem{gsd}"] = root / rel
-        area.items.append(stac_server.cog_item(root / rel, f"{cog_url}/{rel}", DEM, "data",
-                                               f"n48e011-{gsd}m", "2020-01-01T00:00:00Z",
-                                               properties={"gsd": gsd}))
+        area.items.append(
+            stac_server.cog_item(
+                root / rel,
+                f"{cog_url}/{rel}",
+                DEM,
+                "data",
+                f"n48e011-{gsd}m",
+                "2020-01-01T00:00:00Z",
+                properties={"gsd": gsd},
+            )
+        )
     area.collections = [
-        stac_server.collection(LULC, "Impact Observatory annual LULC (generated)",
-                               interval=("2017-01-01T00:00:00Z", "2023-12-31T23:59:59Z")),
+        stac_server.collection(
+            LULC,
+            "Impact Observatory annual LULC (generated)",
+            interval=("2017-01-01T00:00:00Z", "2023-12-31T23:59:59Z"),
+        ),
         stac_server.collection(DEM, "USGS 3DEP seamless DEM (generated)"),
         stac_server.collection("esa-worldcover", "empty here"),
     ]
@@ -144,8 +194,10 @@ def stac_stack(tmp_path_factory):
     try:
         stack.start()
     except Exception as e:  # noqa: BLE001 - fail with the reason, never skip
-        pytest.fail(f"the local STAC stack (PostgreSQL + pgstac + stac-fastapi-pgstac) did not start: {e}",
-                    pytrace=False)
+        pytest.fail(
+            f"the local STAC stack (PostgreSQL + pgstac + stac-fastapi-pgstac) did not start: {e}",
+            pytrace=False,
+        )
     try:
         area = build_area(data, stack.cog_url)
         stack.publish(area.collections, area.items)

@@ -22,7 +22,12 @@ import pytest
 
 from autoseg.sources.base import GridSpec, LayerRequest
 from autoseg.sources.cache import RasterCache
-from autoseg.sources.earthengine import PROB_BANDS, EarthEngineAuthError, EarthEngineSource, plan_tiles
+from autoseg.sources.earthengine import (
+    PROB_BANDS,
+    EarthEngineAuthError,
+    EarthEngineSource,
+    plan_tiles,
+)
 from autoseg.sources.retry import RetryPolicy
 
 GRID = GridSpec("EPSG:32633", (360000.0, 5330000.0, 362500.0, 5331500.0), 10.0)  # 150 x 250 px
@@ -69,8 +74,15 @@ class _Call:
         try:
             if fail:
                 resp = httplib2.Response({"status": 429})
-                content = json.dumps({"error": {"code": 429, "message": "Quota exceeded: Too many concurrent requests.",
-                                                "status": "RESOURCE_EXHAUSTED"}}).encode()
+                content = json.dumps(
+                    {
+                        "error": {
+                            "code": 429,
+                            "message": "Quota exceeded: Too many concurrent requests.",
+                            "status": "RESOURCE_EXHAUSTED",
+                        }
+                    }
+                ).encode()
                 raise googleapiclient.errors.HttpError(resp, content)
             g = self.body["grid"]
             w, h = g["dimensions"]["width"], g["dimensions"]["height"]
@@ -112,7 +124,7 @@ def test_plan_tiles_respects_the_request_cap():
     assert all(h * w * 37 <= 48 * 1024 * 1024 for _, _, h, w in tiles)
     covered = np.zeros(big.shape, int)
     for r, c, h, w in tiles:
-        covered[r:r + h, c:c + w] += 1
+        covered[r : r + h, c : c + w] += 1
     assert (covered == 1).all()
     assert len(plan_tiles(GRID, 37, tile_size=64)) == 3 * 4
 
@@ -136,12 +148,23 @@ def test_dynamic_world_composite_on_the_grid_in_tiles(local_ee):
     b = local_ee.bodies[0]
     assert b["fileFormat"] == "NPY" and b["bandIds"] == ["label", *PROB_BANDS]
     assert b["grid"]["crsCode"] == "EPSG:32633" and b["grid"]["affineTransform"]["scaleY"] == -10.0
-    origins = {(g["grid"]["affineTransform"]["translateX"], g["grid"]["affineTransform"]["translateY"])
-               for g in local_ee.bodies}
+    origins = {
+        (g["grid"]["affineTransform"]["translateX"], g["grid"]["affineTransform"]["translateY"])
+        for g in local_ee.bodies
+    }
     assert (360000.0, 5331500.0) in origins and (360000.0 + 64 * 10, 5331500.0 - 64 * 10) in origins
     expr = json.dumps(b["expression"])
-    for needle in ("GOOGLE/DYNAMICWORLD/V1", "Reducer.mode", "ImageCollection.reduce", "reduce.mean",
-                   "Collection.filter", "Filter.intersects", "Filter.dateRangeContains", "label", "snow_and_ice"):
+    for needle in (
+        "GOOGLE/DYNAMICWORLD/V1",
+        "Reducer.mode",
+        "ImageCollection.reduce",
+        "reduce.mean",
+        "Collection.filter",
+        "Filter.intersects",
+        "Filter.dateRangeContains",
+        "label",
+        "snow_and_ice",
+    ):
         assert needle in expr, needle
     assert '"start": {"constantValue": "2023-06-01"}' in expr
     assert '"end": {"constantValue": "2023-09-01"}' in expr  # the window's last day included
@@ -160,7 +183,9 @@ def test_cached_second_read_makes_no_request(local_ee, tmp_path):
     n = len(local_ee.bodies)
     b = EarthEngineSource(tile_size=128, cache=cache).read(LayerRequest("landcover", GRID, WINDOW))
     assert len(local_ee.bodies) == n
-    assert np.array_equal(a.data, b.data) and np.allclose(a.probabilities, b.probabilities, equal_nan=True)
+    assert np.array_equal(a.data, b.data) and np.allclose(
+        a.probabilities, b.probabilities, equal_nan=True
+    )
     assert b.band_names == PROB_BANDS and b.scheme == "dynamic-world"
 
 
@@ -188,9 +213,17 @@ def test_bad_key_file_errors_never_show_the_key(no_ee, tmp_path):
         EarthEngineSource(service_account_key=bad).initialize()
     assert "client_email" in str(e.value) and "SECRET" not in str(e.value)
     key = tmp_path / "key.json"
-    key.write_text(json.dumps({"type": "service_account", "client_email": "sa@p.iam.gserviceaccount.com",
-                               "private_key": "-----BEGIN PRIVATE KEY-----\nSECRETSECRET\n-----END PRIVATE KEY-----\n",
-                               "private_key_id": "x", "token_uri": "http://127.0.0.1:9/token"}))
+    key.write_text(
+        json.dumps(
+            {
+                "type": "service_account",
+                "client_email": "sa@p.iam.gserviceaccount.com",
+                "private_key": "-----BEGIN PRIVATE KEY-----\nSECRETSECRET\n-----END PRIVATE KEY-----\n",
+                "private_key_id": "x",
+                "token_uri": "http://127.0.0.1:9/token",
+            }
+        )
+    )
     with pytest.raises(EarthEngineAuthError) as e:
         EarthEngineSource(service_account_key=key, project="p").initialize()
     assert "sa@p.iam.gserviceaccount.com" in str(e.value) and "SECRET" not in str(e.value)

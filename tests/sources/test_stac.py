@@ -29,11 +29,15 @@ Y2023 = (date(2023, 3, 1), date(2023, 9, 30))
 def seam_grid(stack, south_extra: float = 0.0) -> GridSpec:
     a = stack.area
     x0 = a.seam_x33 - 2000.0
-    return GridSpec("EPSG:32633", (x0, a.y_top - 3000.0 - south_extra, x0 + 4000.0, a.y_top - 1000.0), 10.0)
+    return GridSpec(
+        "EPSG:32633", (x0, a.y_top - 3000.0 - south_extra, x0 + 4000.0, a.y_top - 1000.0), 10.0
+    )
 
 
 def lulc(stack, **kw) -> PlanetaryComputerSource:
-    return PlanetaryComputerSource(LULC, url=stack.api_url, sign="all", retry=FAST, timeout_s=5, chunk=128, **kw)
+    return PlanetaryComputerSource(
+        LULC, url=stack.api_url, sign="all", retry=FAST, timeout_s=5, chunk=128, **kw
+    )
 
 
 def reference_mosaic(stack, grid: GridSpec, names=("A", "B")) -> tuple[np.ndarray, np.ndarray]:
@@ -103,8 +107,16 @@ def test_no_items_fails_at_once_naming_collection_area_dates(stack):
 
 
 def test_dem_gsd_filter_nodata_and_cubic(stack):
-    grid = GridSpec("EPSG:32633", (stack.area.seam_x33 - 1500, stack.area.y_top - 2500,
-                                   stack.area.seam_x33 + 1500, stack.area.y_top - 500), 3.0)
+    grid = GridSpec(
+        "EPSG:32633",
+        (
+            stack.area.seam_x33 - 1500,
+            stack.area.y_top - 2500,
+            stack.area.seam_x33 + 1500,
+            stack.area.y_top - 500,
+        ),
+        3.0,
+    )
     src = PlanetaryComputerSource(DEM, url=stack.api_url, retry=FAST, timeout_s=5, chunk=256)
     r = src.read(LayerRequest("elevation", grid, None))
     assert src.last_items == ["n48e011-10m"]  # 3 m grid -> the 10 m tiles, not the 30 m ones
@@ -117,7 +129,8 @@ def test_dem_gsd_filter_nodata_and_cubic(stack):
     assert np.nanmax(err) < 0.5 and np.nanmedian(err) < 0.05
     assert r.coverage == 1.0
     r30 = PlanetaryComputerSource(DEM, url=stack.api_url, gsd=30, retry=FAST).read(
-        LayerRequest("elevation", grid, None))
+        LayerRequest("elevation", grid, None)
+    )
     assert np.nanmedian(r30.data - r.data) == pytest.approx(5000.0, abs=2.0)
 
 
@@ -146,7 +159,9 @@ def test_cog_503_and_429_are_retried(stack):
 def test_server_down_fails_after_retries(stack):
     from stac_server import free_port
 
-    src = PlanetaryComputerSource(LULC, url=f"http://127.0.0.1:{free_port()}", retry=FAST, timeout_s=2)
+    src = PlanetaryComputerSource(
+        LULC, url=f"http://127.0.0.1:{free_port()}", retry=FAST, timeout_s=2
+    )
     t = time.perf_counter()
     with pytest.raises(TransientAcquisitionError, match=r"still failing after 4 attempts") as e:
         src.read(LayerRequest("landcover", seam_grid(stack), Y2023))
@@ -162,7 +177,9 @@ def test_404_api_fails_at_once(stack):
 
 
 def test_unsigned_asset_is_403_and_fails_at_once(stack):
-    src = PlanetaryComputerSource(LULC, url=stack.api_url, sign="none", retry=FAST, timeout_s=5, chunk=4096)
+    src = PlanetaryComputerSource(
+        LULC, url=stack.api_url, sign="none", retry=FAST, timeout_s=5, chunk=4096
+    )
     with pytest.raises(PermanentAcquisitionError, match="403"):
         src.read(LayerRequest("landcover", seam_grid(stack), Y2023))
     assert all(c == 403 for *_, c in stack.cogs.requests())
@@ -201,14 +218,18 @@ def test_cache_second_read_downloads_nothing(stack, tmp_path):
     assert n_api > 0 and n_cog > 0
     r2 = lulc(stack, cache=cache).read(req)
     assert len(stack.proxy.requests()) == n_api and len(stack.cogs.requests()) == n_cog
-    assert np.array_equal(r1.data, r2.data) and r2.scheme == "io-lulc" and r2.coverage == r1.coverage
+    assert (
+        np.array_equal(r1.data, r2.data) and r2.scheme == "io-lulc" and r2.coverage == r1.coverage
+    )
     path = cache.path(lulc(stack).cache_parts(req))
     assert path.parts[-4:-1] == ("planetary-computer", LULC, "data")
     with rasterio.open(path) as ds:
         assert ds.tags(ns="IMAGE_STRUCTURE").get("LAYOUT") == "COG"
         assert ds.crs.to_epsg() == 32633 and ds.transform == grid.transform
     # another date window or resolution is another entry
-    other = lulc(stack, cache=cache).cache_parts(LayerRequest("landcover", grid, (date(2020, 1, 1), date(2020, 12, 31))))
+    other = lulc(stack, cache=cache).cache_parts(
+        LayerRequest("landcover", grid, (date(2020, 1, 1), date(2020, 12, 31)))
+    )
     assert other.digest != lulc(stack).cache_parts(req).digest
 
 
