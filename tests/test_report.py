@@ -1,0 +1,212 @@
+"""The static HTML report: real outputs written by the pipeline's writers, parsed and rendered."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import tempfile
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autoseg import classes
+from autoseg.layout import OutputLayout
+from autoseg.metrics import confusion_matrix, mean_iou, summarize
+from autoseg.outputs import sample_strip, write_json, write_png_rgb
+from autoseg.plots import per_frame_miou_plot
+from autoseg.report import render_report, write_report
+
+CLASS_SET = "cm6"
+
+
+def artifacts_dir(name: str) -> Path:
+    """Where screenshots go: $AUTOSEG_TEST_ARTIFACTS (CI) or a temporary folder."""
+    root = Path(os.environ.get("AUTOSEG_TEST_ARTIFACTS") or Path(tempfile.gettempdir()) / "autoseg-test-artifacts")
+    path = root / name
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _trajectory(out: Path, tid: str, rng: np.random.Generator, accuracy: float, failed: int) -> dict:
+    """A trajectory's outputs as the pipeline writes them: labels vs truth -> metrics, plots, strip."""
+    scheme = classes.scheme(CLASS_SET)
+    layout = OutputLayout(out)
+    c = scheme.num_classes
+    mats = {"projected": np.zeros((c, c + 1), np.int64), "refined": np.zeros((c, c + 1), np.int64)}
+    per_frame = {"frame": [], "projected": [], "refined": []}
+    for i in range(3):
+        truth = rng.integers(0, c, (32, 40)).astype(np.uint8)
+        preds = {}
+        for kind, acc in (("projected", accuracy), ("refined", accuracy + 0.1)):
+            noise = rng.integers(0, c, truth.shape).astype(np.uint8)
+            preds[kind] = np.where(rng.random(truth.shape) < acc, truth, noise)
+            cm = confusion_matrix(truth, preds[kind], c)
+            mats[kind] += cm
+            per_frame[kind].append(mean_iou(cm))
+        per_frame["frame"].append(f"f{i:03d}")
+    per_frame_miou_plot(per_frame["frame"], per_frame["projected"], per_frame["refined"], layout.per_frame_plot(tid))
+    thermal8 = rng.integers(0, 255, (32, 40)).astype(np.uint8)
+    write_png_rgb(layout.samples(tid), sample_strip(thermal8, preds["projected"], preds["refined"], truth, scheme))
+    summary = {
+        "trajectory": tid, "class_set": CLASS_SET,
+        "frames": {"done": 3, "failed": failed, "skipped": 0, "with_ground_truth": 3},
+        "failures": [{"frame": f"f9{k}", "reason": f"render failed {k}"} for k in range(failed)],
+        "confusion": {k: v.tolist() for k, v in mats.items()},
+    }
+    for kind in mats:
+        summary[kind] = summarize({tid: mats[kind]}, scheme.names)["trajectories"][tid]
+    write_json(layout.trajectory_metrics(tid), summary)
+    return summary
+
+
+@pytest.fixture(scope="module")
+def run_out(tmp_path_factory):
+    """OUT of a 3-trajectory run, written by the same writers the campaign flow uses."""
+    from tasks.reporting import report_campaign_task
+
+    out = tmp_path_factory.mktemp("out")
+    rng = np.random.default_rng(7)
+    summaries = [_trajectory(out, "t-b", rng, 0.5, 0), _trajectory(out, "t-a", rng, 0.8, 2),
+                 _trajectory(out, "t-c", rng, 0.3, 0)]
+    result = report_campaign_task.fn(str(out), CLASS_SET, "slic", summaries)
+    result["trajectories"] = {s["trajectory"]: {k: s[k] for k in ("frames", "projected", "refined")} for s in summaries}
+    result["mlflow"] = "http://127.0.0.1:5000/#/experiments/1/runs/abc"
+    write_json(out / "metrics.json", result)
+    write_json(out / "run.json", {"campaign": "/data/site-x", "settings": {"refiner": "slic", "class_set": CLASS_SET},
+                                  "config": {"name": "site-x <2024>", "camera": {"fx": 600.0}}})
+    return out, {s["trajectory"]: s for s in summaries}, result
+
+
+class _Page(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.rows, self.imgs, self.scripts_src, self.links = [], [], [], []
+        self._cell, self._in_table, self._in_head = None, False, False
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "table" and a.get("id") == "trajectories":
+            self._in_table = True
+        elif self._in_table and tag == "tr":
+            self.rows.append([])
+        elif self._in_table and tag in ("td", "th"):
+            self._cell = a.get("data-v", "") if tag == "td" else ""
+        elif tag == "img":
+            self.imgs.append(a["src"])
+        elif tag == "script" and "src" in a:
+            self.scripts_src.append(a["src"])
+        elif tag == "link":
+            self.links.append(a.get("href"))
+
+    def handle_data(self, data):
+        if self._cell is not None and len(self.rows) == 1:  # header cells: their text
+            self._cell += data
+
+    def handle_endtag(self, tag):
+        if self._in_table and tag in ("td", "th"):
+            self.rows[-1].append(self._cell)
+            self._cell = None
+        elif tag == "table":
+            self._in_table = False
+
+
+def test_table_holds_every_trajectory_with_its_numbers(run_out):
+    out, summaries, result = run_out
+    page = _Page()
+    page.feed((write_report(out)).read_text())
+    heads, *rows = page.rows
+    names = list(classes.scheme(CLASS_SET).names)
+    assert heads == ["trajectory", "frames", "failed", "skipped", "projected mIoU", "refined mIoU",
+                     *[f"IoU {n}" for n in names]]
+    assert [r[0] for r in rows] == ["t-b", "t-a", "t-c"]
+    for r in rows:
+        s = summaries[r[0]]
+        assert float(r[4]) == pytest.approx(s["projected"]["miou"]) and float(r[5]) == pytest.approx(s["refined"]["miou"])
+        assert [float(v) for v in r[6:]] == pytest.approx([s["refined"]["iou"][n] for n in names])
+        assert int(r[2]) == s["frames"]["failed"]
+    # the accuracies were ordered: t-a > t-b > t-c
+    miou = {r[0]: float(r[5]) for r in rows}
+    assert miou["t-a"] > miou["t-b"] > miou["t-c"]
+    assert not page.scripts_src and not page.links  # nothing to fetch
+
+
+def test_images_are_relative_and_exist_and_text_is_escaped(run_out):
+    out, _, result = run_out
+    text = render_report(out)
+    page = _Page()
+    page.feed(text)
+    assert sorted(page.imgs) == sorted(["legend.png", "confusion_projected.png", "confusion_refined.png",
+                                        "t-a/per_frame_miou.png", "t-a/samples.png", "t-b/per_frame_miou.png",
+                                        "t-b/samples.png", "t-c/per_frame_miou.png", "t-c/samples.png"])
+    assert all((out / src).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for src in page.imgs)
+    assert "site-x &lt;2024&gt;" in text and "<2024>" not in text
+    assert f"{result['refined']['dataset_miou']:.3f}" in text and "render failed 1" in text
+    assert 'href="http://127.0.0.1:5000/#/experiments/1/runs/abc"' in text
+
+
+def test_embedded_copy_stands_alone(run_out, tmp_path):
+    out, _, _ = run_out
+    path = write_report(out, embed=True, path=tmp_path / "alone.html")
+    page = _Page()
+    page.feed(path.read_text())
+    assert len(page.imgs) == 9
+    for src in page.imgs:
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1])[:4] == b"\x89PNG"
+    with pytest.raises(ValueError, match="cannot link its images; pass embed=True"):
+        write_report(out, path=tmp_path / "elsewhere.html")
+
+
+def test_missing_metrics_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="not the output folder of a finished campaign run"):
+        render_report(tmp_path)
+    (tmp_path / "metrics.json").write_text("{oops")
+    with pytest.raises(ValueError, match="metrics.json is not valid JSON"):
+        render_report(tmp_path)
+
+
+def test_renders_and_sorts_in_chromium(run_out, capsys):
+    """Opened from disk (file://) in headless Chromium with the network off: images load, sorting works."""
+    from playwright.sync_api import sync_playwright
+
+    out, _, _ = run_out
+    report = write_report(out)
+    shots = artifacts_dir("report")
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=[
+            "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync", "--no-first-run"])
+        try:
+            context = browser.new_context(offline=True)
+            page = context.new_page()
+            requests = []
+            page.on("request", lambda r: requests.append(r.url))
+            page.goto(report.as_uri())
+            page.wait_for_load_state("load")
+            page.evaluate("Array.from(document.images).forEach(i => i.loading = 'eager')")
+            page.wait_for_function("Array.from(document.images).every(i => i.complete)")
+            widths = page.eval_on_selector_all("img", "els => els.map(e => e.naturalWidth)")
+            assert len(widths) == 9 and min(widths) > 0
+            assert all(u.startswith("file://") for u in requests)
+
+            def column(i):
+                return page.eval_on_selector_all(
+                    "#trajectories tbody tr", f"rows => rows.map(r => r.cells[{i}].textContent)")
+
+            page.click("#trajectories th:nth-child(6)")  # refined mIoU, ascending
+            assert column(0) == ["t-c", "t-b", "t-a"]
+            page.click("#trajectories th:nth-child(6)")
+            assert column(0) == ["t-a", "t-b", "t-c"]
+            page.click("#trajectories th:nth-child(1)")
+            assert column(0) == ["t-a", "t-b", "t-c"]
+            page.click("#trajectories th:nth-child(3)")  # failed, ascending: the 0s first
+            assert column(0)[-1] == "t-a"
+            page.screenshot(path=str(shots / "report.png"), full_page=True)
+        finally:
+            browser.close()
+    with capsys.disabled():
+        print(f"\nreport screenshot: {shots / 'report.png'}")
+    assert json.loads((out / "metrics.json").read_text())["class_set"] == CLASS_SET
