@@ -150,4 +150,7 @@ def campaign_flow(
         tracking.end_run(parent, "FINISHED")
     create_markdown_artifact(markdown=markdown_table(result, summaries, link), key="autoseg-miou",
                              description=f"autoseg mIoU for {camp.config.name}")
+    from tasks.report import report_task  # OUT/report.html, its MLflow copy and Prefect link
+
+    result["report"] = report_task(str(out_dir), parent)
     return result
