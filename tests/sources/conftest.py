@@ -33,6 +33,8 @@ def _load_stac_server():
 
 
 stac_server = _load_stac_server()
+# importable under a unique name (several conftest.py files share the name "conftest")
+sys.modules["sources_fixtures"] = sys.modules[__name__]
 
 LULC = "io-lulc-annual-v02"
 DEM = "3dep-seamless"

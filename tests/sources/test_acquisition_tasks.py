@@ -6,8 +6,8 @@ from datetime import date
 
 import numpy as np
 import pytest
-from conftest import LULC
 from prefect import flow
+from sources_fixtures import LULC
 
 from autoseg.sources.base import GridSpec, LayerRequest
 

@@ -8,8 +8,8 @@ from datetime import date
 import numpy as np
 import pytest
 import rasterio
-from conftest import DEM, LULC, dem_truth
 from pyproj import Transformer
+from sources_fixtures import DEM, LULC, dem_truth
 
 from autoseg.sources.base import GridSpec, LayerRequest
 from autoseg.sources.cache import RasterCache
