@@ -91,7 +91,8 @@ def main() -> None:
         folder = Path(tmp)
         t0 = time.perf_counter()
         files = write_scene(folder, max(a.size, a.overhead_size, 1024))
-        print(f"scene {max(a.size, a.overhead_size)} px written in {time.perf_counter() - t0:.1f} s")
+        side = max(a.size, a.overhead_size)
+        print(f"scene {side} px written in {time.perf_counter() - t0:.1f} s")
         inputs = RasterInputs(files["dw"], files["imagery"], bands=(1, 2, 3, 4))
 
         # throughput: one single-threaded pass
