@@ -145,15 +145,27 @@ class SemanticTerrain:
 
     @cached_property
     def known_class(self) -> np.ndarray:
-        """Land cover with 255 also where the elevation is unknown (used per rendered pixel)."""
+        """Land cover with 255 also where the elevation is unknown (used per rendered pixel).
+
+        Computed once per terrain. Where the DEM has no NaN this is a cheap extent test; otherwise
+        the DEM is sampled (bilinearly, as the mesh is) at every land cover pixel centre.
+        """
         rows, cols = self.landcover.shape
         t = self.landcover_transform
         out = self.landcover.copy()
+        e = t.c + (np.arange(cols) + 0.5) * t.a
+        n = t.f + (np.arange(rows) + 0.5) * t.e
+        if not np.isnan(self.elevation).any():
+            te = self.elevation_transform
+            er, ec = self.elevation.shape
+            col_ok = (e >= te.c) & (e <= te.c + ec * te.a)
+            row_ok = (n <= te.f) & (n >= te.f + er * te.e)
+            out[~(row_ok[:, None] & col_ok[None, :])] = NODATA_CLASS
+            return out
         for r in range(0, rows, 512):  # row blocks bound the memory; not a per-pixel loop
-            rr, cc = np.mgrid[r : min(r + 512, rows), 0:cols]
-            e = t.c + (cc + 0.5) * t.a
-            n = t.f + (rr + 0.5) * t.e
-            out[r : r + 512][np.isnan(self.sample_height(e, n))] = NODATA_CLASS
+            nn = np.broadcast_to(n[r : r + 512, None], (min(512, rows - r), cols))
+            ee = np.broadcast_to(e[None, :], nn.shape)
+            out[r : r + 512][np.isnan(self.sample_height(ee, nn))] = NODATA_CLASS
         return out
 
     def sample_known_class(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:

@@ -128,3 +128,18 @@ def test_mesh_spec_validation():
         MeshSpec(forward_m=-1)
     with pytest.raises(ValueError):
         MeshSpec(n_range=2)
+
+
+def test_known_class_marks_unknown_elevation_and_extent():
+    t = plane_terrain(el_res=30.0, size_m=1500.0)  # DEM covers only the north-west half
+    lc = np.zeros((300, 300), np.uint8)
+    t1 = SemanticTerrain(lc, Affine(10, 0, X0, 0, -10, Y1), t.elevation, t.elevation_transform, CRS)
+    k1 = t1.known_class
+    assert (k1[:150, :150] == 0).all() and (k1[150:, :] == 255).all() and (k1[:, 150:] == 255).all()
+    el = t.elevation.copy()
+    el[:10, :10] = np.nan
+    t2 = SemanticTerrain(lc, Affine(10, 0, X0, 0, -10, Y1), el, t.elevation_transform, CRS)
+    k2 = t2.known_class
+    assert (k2[:29, :29] == 255).all() and (k2[40:150, 40:150] == 0).all() and (k2[150:] == 255).all()
+    np.testing.assert_array_equal(t2.sample_known_class(np.array([X0 + 5.0, X0 + 505.0]),
+                                                        np.array([Y1 - 5.0, Y1 - 505.0])), [255, 0])
