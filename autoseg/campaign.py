@@ -278,9 +278,15 @@ class Campaign:
         return sum(len(t.frames) for t in self.trajectories)
 
 
+def campaign_root(path: str | Path) -> Path:
+    """The campaign folder of ``path`` (the folder itself or its ``campaign.yaml``)."""
+    path = Path(path).resolve()
+    return path.parent if path.is_file() else path
+
+
 def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Campaign:
     """Read and validate a campaign folder (configuration, every trajectory, every pose log)."""
-    root = Path(root).resolve()
+    root = campaign_root(root)
     config = load_config(root)
     traj_root = root / "trajectories"
     if not traj_root.is_dir():
@@ -299,7 +305,7 @@ def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Ca
 
 def manifest_hash(root: str | Path) -> str:
     """Content hash of a campaign's manifest (campaign.yaml, frames.csv and poses.csv files)."""
-    root = Path(root)
+    root = campaign_root(root)
     digest = hashlib.sha256()
     files = [root / "campaign.yaml", *sorted((root / "trajectories").glob("*/frames.csv"))]
     files += sorted((root / "trajectories").glob("*/poses.csv"))

@@ -57,10 +57,14 @@ def run(
     batch_size: Annotated[int, typer.Option(min=1, help="frames per Prefect task")] = 8,
     workers: Annotated[int, typer.Option(min=1, help="concurrent frame batches")] = 2,
     mlflow: Annotated[bool, typer.Option(help="log the run to MLflow")] = True,
+    option: Annotated[
+        list[str] | None, typer.Option("--option", help="refiner option KEY=VALUE (repeatable)")
+    ] = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="show Prefect's logs")] = False,
 ) -> None:
     """Label a campaign: project land cover into every frame, refine, evaluate, write outputs."""
     _quiet_prefect(verbose)
+    refiner_options = _parse_options(option or [])
     from tqdm import tqdm
 
     from autoseg.campaign import load_campaign
@@ -80,12 +84,26 @@ def run(
             result = campaign_flow(
                 str(campaign), str(out), refiner=refiner.value, class_set=class_set.value,
                 trajectories=trajectory, batch_size=batch_size, workers=workers, track=mlflow,
+                refiner_options=refiner_options,
             )
         except CampaignError as exc:
             _fail(str(exc))
         finally:
             Progress.install(None)
     _print_result(result, out)
+
+
+def _parse_options(items: list[str]) -> dict:
+    """``["n_segments=200", "sigma=0.5"]`` -> ``{"n_segments": 200, "sigma": 0.5}`` (YAML scalars)."""
+    import yaml
+
+    options = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            _fail(f"--option {item!r}: write KEY=VALUE, e.g. --option n_segments=200")
+        options[key.strip().replace("-", "_")] = yaml.safe_load(value)
+    return options
 
 
 def _print_result(result: dict, out: Path) -> None:
@@ -162,7 +180,7 @@ def demo(
         typer.echo(f"generating the demo campaign in {campaign} ...")
         generate_campaign(campaign, seed=0, preset="demo")
     run(campaign, workdir / "out", refiner=refiner, class_set=ClassSetName.cm6, trajectory=None,
-        batch_size=8, workers=2, mlflow=True, verbose=False)
+        batch_size=8, workers=2, mlflow=True, option=None, verbose=False)
 
 
 @app.command()

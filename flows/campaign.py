@@ -20,7 +20,7 @@ from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
 from prefect.task_runners import ThreadPoolTaskRunner
 
-from autoseg.campaign import manifest_hash
+from autoseg.campaign import campaign_root, manifest_hash
 from autoseg.layout import OutputLayout
 from autoseg.outputs import write_json
 from autoseg.pipeline import LabelSettings
@@ -69,6 +69,7 @@ def campaign_flow(
     workers: int = 2,
     experiment: str | None = None,
     track: bool = True,
+    refiner_options: dict | None = None,
 ) -> dict:
     """Label a field campaign's thermal frames and evaluate them against ground truth.
 
@@ -82,9 +83,11 @@ def campaign_flow(
         workers: frame batches labelled concurrently (threads, each with its own GL context).
         experiment: MLflow experiment name (default: the campaign's name).
         track: log to MLflow.
+        refiner_options: keyword options of the refiner (e.g. ``{"n_segments": 200}`` for slic,
+            ``{"checkpoint": "/models/sam_vit_h_4b8939.pth"}`` for sam).
     """
     logger = get_run_logger()
-    campaign_dir = str(Path(campaign).resolve())
+    campaign_dir = str(campaign_root(campaign))
     out_dir = Path(out).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     camp = runtime.campaign(campaign_dir, trajectories)
@@ -92,9 +95,12 @@ def campaign_flow(
     logger.info("campaign %s: %d trajectories, %d frames", camp.config.name, len(ids), camp.frame_count)
 
     terrain_dir = prepare_terrain_task(campaign_dir)
-    settings = LabelSettings(refiner=refiner, class_set=class_set)
+    options = dict(refiner_options or {})
+    if refiner == "sam":  # SAM's masks are cached apart from the vote (see docs/sam.md)
+        options.setdefault("cache_dir", str(runtime.cache_dir() / "sam-masks"))
+    settings = LabelSettings(refiner=refiner, class_set=class_set, refiner_options=options)
     fingerprint = settings.fingerprint(extra=manifest_hash(campaign_dir) + terrain_dir)
-    settings_dict = {"refiner": refiner, "class_set": class_set, "refiner_options": {}}
+    settings_dict = {"refiner": refiner, "class_set": class_set, "refiner_options": options}
 
     experiment = experiment or camp.config.name
     parent = None

@@ -11,7 +11,7 @@ import threading
 from functools import lru_cache
 from pathlib import Path
 
-from autoseg.campaign import Campaign, load_campaign
+from autoseg.campaign import Campaign, campaign_root, load_campaign
 from autoseg.pipeline import LabelerCache
 from autoseg.site import load_prepared_terrain
 
@@ -34,8 +34,9 @@ def _campaign(root: str, trajectories: tuple[str, ...] | None, stamp: float) -> 
 
 def campaign(root: str, trajectories: list[str] | None = None) -> Campaign:
     """The campaign at ``root``, read once per process (reread when campaign.yaml changes)."""
-    stamp = (Path(root) / "campaign.yaml").stat().st_mtime
-    return _campaign(str(Path(root).resolve()), tuple(trajectories) if trajectories else None, stamp)
+    folder = campaign_root(root)
+    stamp = (folder / "campaign.yaml").stat().st_mtime
+    return _campaign(str(folder), tuple(trajectories) if trajectories else None, stamp)
 
 
 @lru_cache(maxsize=2)

@@ -19,7 +19,7 @@ def small_campaign(tmp_path_factory):
     """The `small` synthetic campaign (2 trajectories), generated once per session."""
     from autoseg.synth import generate_campaign
 
-    return generate_campaign(tmp_path_factory.mktemp("small") / "campaign", seed=3, preset="small")
+    return generate_campaign(tmp_path_factory.mktemp("small") / "campaign", seed=3, preset="small").parent
 
 
 @pytest.fixture(scope="session")
@@ -27,4 +27,4 @@ def tiny_campaign(tmp_path_factory):
     """The `tiny` synthetic campaign (1 trajectory, a few frames)."""
     from autoseg.synth import generate_campaign
 
-    return generate_campaign(tmp_path_factory.mktemp("tiny") / "campaign", seed=5, preset="tiny")
+    return generate_campaign(tmp_path_factory.mktemp("tiny") / "campaign", seed=5, preset="tiny").parent
