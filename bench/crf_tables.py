@@ -93,7 +93,7 @@ def frames_table(a: argparse.Namespace) -> None:
         print("\n| refiner | class set | projected mIoU | refined mIoU |")
         print("|---|---|---|---|")
         for refiner in a.refiners:
-            for cs in ("cm6", "cm5", "cm3"):
+            for cs in a.class_sets:
                 out = Path(tmp) / f"out-{refiner}-{cs}"
                 subprocess.run([sys.executable, "-m", "autoseg.cli", "run", str(camp), "--out",
                                 str(out), "--refiner", refiner, "--class-set", cs], check=True,
@@ -102,15 +102,16 @@ def frames_table(a: argparse.Namespace) -> None:
                 print(f"| {refiner} | {cs} | {_miou(m, 'projected')} | {_miou(m, 'refined')} |")
 
 
-def _miou(metrics: dict, which: str) -> str:
-    node = metrics.get(which, {})
-    for key in ("dataset_miou", "miou", "dataset"):
-        v = node.get(key) if isinstance(node, dict) else None
-        if isinstance(v, dict):
-            v = v.get("miou")
-        if isinstance(v, int | float):
-            return f"{v:.3f}"
-    return json.dumps(node)[:80]
+def _miou(metrics: object, which: str, inside: bool = False) -> str:
+    """The dataset mIoU under the first key naming ``which`` (projected / refined)."""
+    if isinstance(metrics, dict):
+        if inside and isinstance(metrics.get("dataset_miou"), int | float):
+            return f"{metrics['dataset_miou']:.3f}"
+        for k, v in metrics.items():
+            found = _miou(v, which, inside or which in str(k))
+            if found != "?":
+                return found
+    return "?"
 
 
 def main() -> None:
@@ -127,6 +128,7 @@ def main() -> None:
     fr.add_argument("--preset", default="tiny")
     fr.add_argument("--seed", type=int, default=0)
     fr.add_argument("--refiners", nargs="+", default=["none", "slic", "felzenszwalb", "crf"])
+    fr.add_argument("--class-sets", nargs="+", default=["cm6", "cm5", "cm3"])
     a = ap.parse_args()
     landcover_table(a) if a.table == "landcover" else frames_table(a)
 

@@ -29,7 +29,6 @@ from tasks.crf import (
     default_storage,
     evaluate_task,
     load_samples_task,
-    start_run,
     tune_task,
     write_preset_task,
 )
@@ -109,7 +108,7 @@ def crf_tuning_flow(
         "parallel": str(parallel), "storage": storage, "study": study_name,
         "window_size": str(window_size), "n_windows": str(n_windows), "seed": str(seed),
     }
-    parent = start_run(experiment, study_name, params=run_params)
+    parent = tracking.start_run(experiment, study_name, params=run_params)
     status = "FAILED"
     try:
         baselines = {"none": evaluate_task(None, samples, objective)}

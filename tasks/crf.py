@@ -37,22 +37,6 @@ from autoseg.crf.tune import (
 from tasks import runtime, tracking
 
 
-def start_run(experiment: str, run_name: str, *, params: dict[str, str] | None = None,
-              tags: dict[str, str] | None = None, parent_run_id: str | None = None) -> str:
-    """Create an MLflow run (nested under ``parent_run_id``) in ``experiment``; return its id.
-
-    (Same store as :mod:`tasks.tracking`; ``MlflowClient.create_run`` takes its tags as a dict.)
-    """
-    c = tracking.client()
-    all_tags = {**(tags or {}), "mlflow.runName": run_name}
-    if parent_run_id:
-        all_tags["mlflow.parentRunId"] = parent_run_id
-    run = c.create_run(tracking.experiment_id(experiment), tags=all_tags)
-    for k, v in (params or {}).items():
-        c.log_param(run.info.run_id, k, v)
-    return run.info.run_id
-
-
 def _file_stamp(path: str | None) -> list:
     if path is None:
         return [None]
@@ -187,7 +171,7 @@ def tune_task(
                 study.tell(trial, res["loss"])
                 metrics[trial.number] = res
                 told += 1
-                run_id = start_run(
+                run_id = tracking.start_run(
                     experiment, f"trial-{trial.number}", parent_run_id=parent_run_id,
                     params={k: f"{v:.6g}" for k, v in trial.params.items()},
                     tags={"study": study_name})
