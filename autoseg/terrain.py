@@ -16,6 +16,7 @@ clamped to it (degenerate triangles, harmless), so the index buffer is static.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
@@ -131,12 +132,16 @@ class SemanticTerrain:
         r0 = np.minimum(row.astype(np.intp), max(rows - 2, 0))
         fc = col - c0
         fr = row - r0
-        c1 = np.minimum(c0 + 1, cols - 1)
-        r1 = np.minimum(r0 + 1, rows - 1)
-        z = self.elevation
-        h = (z[r0, c0] * (1 - fc) + z[r0, c1] * fc) * (1 - fr) + (
-            z[r1, c0] * (1 - fc) + z[r1, c1] * fc
-        ) * fr
+        z = self.elevation.ravel()
+        i00 = r0 * cols + c0
+        dc = 1 if cols > 1 else 0
+        dr = cols if rows > 1 else 0
+        z00 = z.take(i00)
+        z01 = z.take(i00 + dc)
+        z10 = z.take(i00 + dr)
+        z11 = z.take(i00 + dr + dc)
+        top = z00 + (z01 - z00) * fc
+        h = top + ((z10 + (z11 - z10) * fc) - top) * fr
         return np.where(inside, h, np.nan)
 
     def sample_class(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -167,6 +172,32 @@ class SemanticTerrain:
             ee = np.broadcast_to(e[None, :], nn.shape)
             out[r : r + 512][np.isnan(self.sample_height(ee, nn))] = NODATA_CLASS
         return out
+
+    @cached_property
+    def _height_blocks(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """``(block, max, min)``: NaN-aware max/min elevation over ``block x block`` DEM pixels."""
+        b = 64
+        rows, cols = self.elevation.shape
+        pr, pc = -rows % b, -cols % b
+        z = np.pad(self.elevation, ((0, pr), (0, pc)), constant_values=np.nan)
+        z = z.reshape(z.shape[0] // b, b, z.shape[1] // b, b)
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks stay NaN
+            return b, np.nanmax(z, axis=(1, 3)), np.nanmin(z, axis=(1, 3))
+
+    def height_range(self, e_min: float, n_min: float, e_max: float, n_max: float) -> tuple[float, float]:
+        """Conservative ``(min, max)`` known elevation over a map box (NaN, NaN if none known)."""
+        b, hmax, hmin = self._height_blocks
+        t = self.elevation_transform
+        c0 = int(np.clip(np.floor((e_min - t.c) / t.a / b), 0, hmax.shape[1] - 1))
+        c1 = int(np.clip(np.floor((e_max - t.c) / t.a / b), 0, hmax.shape[1] - 1))
+        r0 = int(np.clip(np.floor((n_max - t.f) / t.e / b), 0, hmax.shape[0] - 1))
+        r1 = int(np.clip(np.floor((n_min - t.f) / t.e / b), 0, hmax.shape[0] - 1))
+        top = hmax[r0 : r1 + 1, c0 : c1 + 1]
+        bottom = hmin[r0 : r1 + 1, c0 : c1 + 1]
+        if not np.isfinite(top).any():
+            return float("nan"), float("nan")
+        return float(np.nanmin(bottom)), float(np.nanmax(top))
 
     def sample_known_class(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Like :meth:`sample_class`, but 255 where the elevation is unknown too."""
@@ -288,10 +319,14 @@ def _fov_outline(camera: CameraModel) -> tuple[np.ndarray, tuple[float, float, f
     return np.column_stack([edge, np.ones(len(edge))]), (lo[0], lo[1], hi[0], hi[1])
 
 
-def _view_sector(camera: CameraModel, pose: CameraPose) -> tuple[float, float, float]:
-    """Horizontal sector seen by the camera: ``(start azimuth, width, heading)`` radians.
+def _view_sector(
+    camera: CameraModel, pose: CameraPose
+) -> tuple[float, float, float, float, float]:
+    """Horizontal sector seen by the camera: ``(start azimuth, width, heading, sin_lo, sin_hi)``.
 
-    Azimuths are mathematical angles in the render frame (from +x = grid east, counter-clockwise).
+    Azimuths (radians) are mathematical angles in the render frame (from +x = grid east,
+    counter-clockwise); ``sin_lo, sin_hi`` bound the sine of the rays' elevation angles (-1 / +1
+    when the nadir / zenith is in view).
     """
     edge_rays, (xmin, ymin, xmax, ymax) = _fov_outline(camera)
     r = pose.R_render_cam
@@ -303,20 +338,51 @@ def _view_sector(camera: CameraModel, pose: CameraPose) -> tuple[float, float, f
     else:  # looking (nearly) straight up or down: the top of the image is "ahead"
         up = -r[:, 1] * np.sign(-axis[2])
         heading = float(np.arctan2(up[1], up[0]))
+    # elevation extremes lie on the border unless the nadir / zenith is inside the view
+    sin_el = rays[:, 2] / np.linalg.norm(rays, axis=1)
+    sin_lo, sin_hi = float(sin_el.min()), float(sin_el.max())
+    full = False
     # Nadir / zenith inside the (bounding box of the) field of view: the full circle.
-    for vertical in (np.array([0.0, 0.0, -1.0]), np.array([0.0, 0.0, 1.0])):
+    for sign, vertical in ((-1.0, np.array([0.0, 0.0, -1.0])), (1.0, np.array([0.0, 0.0, 1.0]))):
         v = r.T @ vertical
         if v[2] > 1e-9:
             x, y = v[0] / v[2], v[1] / v[2]
             if xmin <= x <= xmax and ymin <= y <= ymax:
-                return heading - np.pi, 2.0 * np.pi, heading
+                full = True
+                if sign < 0:
+                    sin_lo = -1.0
+                else:
+                    sin_hi = 1.0
+    if full:
+        return heading - np.pi, 2.0 * np.pi, heading, sin_lo, sin_hi
     az = np.arctan2(rays[:, 1], rays[:, 0])
     centre = float(np.arctan2(np.sin(az).mean(), np.cos(az).mean()))
     rel = np.angle(np.exp(1j * (az - centre)))
     lo, hi = float(rel.min()), float(rel.max())
     if hi - lo >= np.pi * 1.999:
-        return heading - np.pi, 2.0 * np.pi, heading
-    return centre + lo, hi - lo, heading
+        return heading - np.pi, 2.0 * np.pi, heading, sin_lo, sin_hi
+    return centre + lo, hi - lo, heading, sin_lo, sin_hi
+
+
+def _visible_range(
+    sin_lo: float, sin_hi: float, dh_top: float, dh_bottom: float, far: float
+) -> tuple[float, float]:
+    """Horizontal distances between which the camera can meet terrain.
+
+    ``dh_top`` / ``dh_bottom``: camera height above the highest / lowest terrain in the window.
+    Rays descend at most ``asin(-sin_lo)``, so nothing nearer than ``dh_top / tan`` of that is
+    seen; the shallowest ray is below the lowest terrain (curvature included) beyond the far bound.
+    """
+    near = 0.0
+    if dh_top > 0 and sin_lo < 0 and sin_lo > -1.0:
+        near = 0.9 * dh_top * np.sqrt(1.0 - sin_lo**2) / -sin_lo
+    far_vis = far
+    if dh_bottom > 0 and sin_hi < 0:
+        tan = -sin_hi / np.sqrt(1.0 - sin_hi**2)
+        disc = tan * tan - 2.0 * dh_bottom / EARTH_RADIUS_M
+        if disc > 0:  # where the ray meets the (curved) lowest terrain
+            far_vis = min(far, 1.1 * EARTH_RADIUS_M * (tan - np.sqrt(disc)) + 10.0)
+    return min(near, far_vis), far_vis
 
 
 def build_mesh(
@@ -350,7 +416,7 @@ def build_mesh(
     near = spec.near_spacing_m or min(terrain.landcover_resolution, terrain.elevation_resolution)
     backward = spec.lateral_m / 2 if spec.backward_m is None else spec.backward_m
     half = spec.lateral_m / 2
-    start, width, heading = _view_sector(camera, pose)
+    start, width, heading, sin_lo, sin_hi = _view_sector(camera, pose)
     n_az = spec.n_lateral + 1
     if width < 2 * np.pi:
         step = width / spec.n_lateral
@@ -365,7 +431,16 @@ def build_mesh(
         t_along = np.where(ca > 0, spec.forward_m / ca, backward / -ca)
         t_across = np.where(sa != 0, half / np.abs(sa), np.inf)
     rmax = np.minimum(t_along, t_across)
-    radii = ring_radii(near, float(rmax.max()), spec.n_range)
+    far = float(rmax.max())
+    # rings only where terrain can be seen (all n_range rings spent there)
+    ends_x = np.concatenate([[0.0], rmax * np.cos(theta)])
+    ends_y = np.concatenate([[0.0], rmax * np.sin(theta)])
+    be, bn = render_to_map_xy(ends_x, ends_y, pose)
+    h_lo, h_hi = terrain.height_range(be.min(), bn.min(), be.max(), bn.max())
+    r_lo, r_hi = 0.0, far
+    if np.isfinite(h_hi):
+        r_lo, r_hi = _visible_range(sin_lo, sin_hi, pose.height - h_hi, pose.height - h_lo, far)
+    radii = r_lo + ring_radii(near, r_hi - r_lo, spec.n_range)
     r = np.minimum(radii[:, None], rmax[None, :])  # (n_range, n_az)
     x = (r * np.cos(theta)[None, :]).ravel()
     y = (r * np.sin(theta)[None, :]).ravel()
