@@ -109,9 +109,17 @@ class SourceConfig(BaseModel):
 
 
 class LandcoverSource(SourceConfig):
-    """The land cover layer; ``scheme`` names its classes (see autoseg/data/classes.yaml)."""
+    """The land cover layer; ``scheme`` names its classes (see autoseg/data/classes.yaml).
 
-    scheme: str | None = "dynamic-world"
+    For ``provider: local`` the scheme defaults to ``dynamic-world``; service providers know the
+    scheme of the collection they read and reject a contradicting one.
+    """
+
+    @model_validator(mode="after")
+    def _local_default_scheme(self) -> LandcoverSource:
+        if self.provider == "local" and self.scheme is None:
+            object.__setattr__(self, "scheme", "dynamic-world")
+        return self
 
     @field_validator("scheme")
     @classmethod
