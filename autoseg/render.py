@@ -166,9 +166,7 @@ class LabelRenderer:
         inner = self._renderer._renderer
         width, height = inner._main_fb_dims
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, inner._main_fb)
-        GL.glReadPixels(
-            0, 0, width, height, GL.GL_DEPTH_COMPONENT, GL.GL_UNSIGNED_INT, self._zbuf
-        )
+        GL.glReadPixels(0, 0, width, height, GL.GL_DEPTH_COMPONENT, GL.GL_UNSIGNED_INT, self._zbuf)
         return self._zbuf
 
     def _read_depth_default(self):
@@ -216,8 +214,10 @@ class LabelRenderer:
         inner._main_fb_dims = (w, h)
 
     def _draw(self, mesh: TerrainMesh, pose: CameraPose) -> tuple[float, float]:
-        """Draw the mesh into the depth buffer (``self._zbuf``, bottom row first); returns the
-        ``(znear, zfar)`` used."""
+        """Draw the mesh into the depth buffer (``self._zbuf``, bottom row first).
+
+        Returns the ``(znear, zfar)`` used.
+        """
         if self._renderer is None:
             raise RuntimeError("this LabelRenderer is closed")
         pyrender = self._pyrender
@@ -255,7 +255,9 @@ class LabelRenderer:
         self._scene.set_pose(self._cam_node, cam_pose)
         # Depth precision: raise znear towards the closest vertex. A triangle's points lie within
         # one edge of a vertex; near the camera the edges are about the near ring spacing.
-        znear = max(self.znear, min(0.5 * mesh.min_distance, mesh.min_distance - 2 * mesh.near_spacing))
+        znear = max(
+            self.znear, min(0.5 * mesh.min_distance, mesh.min_distance - 2 * mesh.near_spacing)
+        )
         zfar = min(self.zfar, max(1.05 * mesh.max_distance + 1.0, 2.0 * znear))
         self._gl_camera.znear = znear
         self._gl_camera.zfar = zfar
@@ -264,7 +266,9 @@ class LabelRenderer:
         inner._read_main_framebuffer = self._read_depth_raw
         inner._configure_main_framebuffer = self._configure_framebuffer
         inner.read_depth_buf = self._read_depth_default
-        out = self._renderer.render(self._scene, flags=self._flags, seg_node_map={node: (255, 255, 255)})
+        out = self._renderer.render(
+            self._scene, flags=self._flags, seg_node_map={node: (255, 255, 255)}
+        )
         if out is not self._zbuf:  # a pyrender version whose readback path we did not hook
             raise RuntimeError("unexpected pyrender readback path; the depth buffer was not read")
         return znear, zfar
@@ -285,8 +289,10 @@ class LabelRenderer:
         return depth
 
     def render_pinhole_depth(self, mesh: TerrainMesh, pose: CameraPose) -> np.ndarray:
-        """Depth (metres along the optical axis, 0 = nothing) of the internal pinhole image,
-        ``(Hp, Wp)`` float32, row 0 at the top (for inspection and tests)."""
+        """Depth of the internal pinhole image (for inspection and tests).
+
+        Metres along the optical axis, 0 = nothing; ``(Hp, Wp)`` float32, row 0 at the top.
+        """
         znear, zfar = self._draw(mesh, pose)
         raw = self._zbuf[::-1].astype(np.float64)
         d = raw * (2.0 / 4294967295.0) - 1.0
@@ -306,8 +312,8 @@ class LabelRenderer:
             and np.allclose(mesh.pose.R_render_cam, pose.R_render_cam)
         ):
             raise ValueError(
-                "the mesh was built for another pose: its vertices are in that pose's render frame; "
-                "call build_mesh(terrain, pose, camera, spec) for this pose"
+                "the mesh was built for another pose: its vertices are in that pose's render "
+                "frame; call build_mesh(terrain, pose, camera, spec) for this pose"
             )
         if mesh.terrain is None:
             raise ValueError("the mesh carries no terrain to look classes up in; use build_mesh")
@@ -349,8 +355,10 @@ class LabelRenderer:
 
     @staticmethod
     def horizon_dip(mesh: TerrainMesh, pose: CameraPose) -> float:
-        """Dip of the geometric horizon below the horizontal, radians (0 if the camera is lower
-        than the lowest terrain in the mesh or the mesh has no known height)."""
+        """Dip of the geometric horizon below the horizontal, radians.
+
+        0 if the camera is lower than the lowest terrain in the mesh or no height is known.
+        """
         if not np.isfinite(mesh.min_height):
             return 0.0
         dh = pose.height - mesh.min_height

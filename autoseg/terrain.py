@@ -68,7 +68,8 @@ class SemanticTerrain:
             el = el[0]
         if el.ndim != 2 or not np.issubdtype(el.dtype, np.floating):
             raise ValueError(
-                f"elevation must be a float (rows, cols) array with NaN nodata, got {el.dtype} {el.shape}"
+                "elevation must be a float (rows, cols) array with NaN nodata, "
+                f"got {el.dtype} {el.shape}"
             )
         self.landcover = np.ascontiguousarray(lc)
         self.elevation = np.ascontiguousarray(el, dtype=np.float32)
@@ -185,7 +186,9 @@ class SemanticTerrain:
             warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks stay NaN
             return b, np.nanmax(z, axis=(1, 3)), np.nanmin(z, axis=(1, 3))
 
-    def height_range(self, e_min: float, n_min: float, e_max: float, n_max: float) -> tuple[float, float]:
+    def height_range(
+        self, e_min: float, n_min: float, e_max: float, n_max: float
+    ) -> tuple[float, float]:
         """Conservative ``(min, max)`` known elevation over a map box (NaN, NaN if none known)."""
         b, hmax, hmin = self._height_blocks
         t = self.elevation_transform
@@ -292,7 +295,7 @@ def _grid_faces(n_range: int, n_az: int) -> np.ndarray:
 
 
 def ring_radii(near_spacing: float, far: float, n: int) -> np.ndarray:
-    """``n`` radii from 0 to ``far`` whose spacing starts at ``near_spacing`` and grows geometrically."""
+    """``n`` radii from 0 to ``far``, spacing ``near_spacing`` at 0 growing geometrically."""
     if near_spacing * (n - 1) >= far:
         return np.linspace(0.0, far, n)
     lo, hi = 1.0 + 1e-12, 2.0
@@ -319,9 +322,7 @@ def _fov_outline(camera: CameraModel) -> tuple[np.ndarray, tuple[float, float, f
     return np.column_stack([edge, np.ones(len(edge))]), (lo[0], lo[1], hi[0], hi[1])
 
 
-def _view_sector(
-    camera: CameraModel, pose: CameraPose
-) -> tuple[float, float, float, float, float]:
+def _view_sector(camera: CameraModel, pose: CameraPose) -> tuple[float, float, float, float, float]:
     """Horizontal sector seen by the camera: ``(start azimuth, width, heading, sin_lo, sin_hi)``.
 
     Azimuths (radians) are mathematical angles in the render frame (from +x = grid east,

@@ -65,8 +65,10 @@ lc[:, : n_lc // 50] = 255  # a strip of nodata
 terrain = SemanticTerrain(
     lc, Affine(10.0, 0, x0, 0, -10.0, y1), elev, Affine(3.0, 0, x0, 0, -3.0, y1), frame.crs
 )
-print(f"terrain generated in {time.perf_counter() - t0:.1f} s: land cover {lc.shape} at 10 m, "
-      f"DEM {elev.shape} at 3 m")
+print(
+    f"terrain generated in {time.perf_counter() - t0:.1f} s: land cover {lc.shape} at 10 m, "
+    f"DEM {elev.shape} at 3 m"
+)
 
 camera = CameraModel(640, 512, 560.0, 560.0, 318.7, 257.2, (-0.28, 0.09, 0.0006, -0.0004, -0.01))
 mount = CameraMount(FORWARD_LOOKING_MOUNT_WXYZ)
@@ -86,8 +88,11 @@ spec = MeshSpec(n_range=args.n_range, n_lateral=args.n_lateral)
 image = ndimage.gaussian_filter(rng.random((512, 640)), 3.0)
 image = ((image - image.min()) / np.ptp(image) * 255).astype(np.uint8)
 t0 = time.perf_counter()
-seg = Segments(label_map=slic(np.dstack([image] * 3), n_segments=100, compactness=10, sigma=0.4,
-                              start_label=0).astype(np.int32))
+seg = Segments(
+    label_map=slic(
+        np.dstack([image] * 3), n_segments=100, compactness=10, sigma=0.4, start_label=0
+    ).astype(np.int32)
+)
 t_slic = time.perf_counter() - t0
 
 renderer = LabelRenderer(camera)
@@ -128,11 +133,15 @@ for pose in poses:
 wall = time.perf_counter() - t_all
 renderer.close()
 
-print(f"platform={args.platform} mesh {spec.n_range}x{spec.n_lateral + 1} vertices, "
-      f"{2 * (spec.n_range - 1) * spec.n_lateral} triangles; pinhole render "
-      f"{renderer.pinhole_size[0]}x{renderer.pinhole_size[1]} for a 640x512 raw frame")
-print(f"first frame (context, caches): {t_first * 1e3:.0f} ms;  SLIC (mask generator, once): "
-      f"{t_slic * 1e3:.0f} ms")
+print(
+    f"platform={args.platform} mesh {spec.n_range}x{spec.n_lateral + 1} vertices, "
+    f"{2 * (spec.n_range - 1) * spec.n_lateral} triangles; pinhole render "
+    f"{renderer.pinhole_size[0]}x{renderer.pinhole_size[1]} for a 640x512 raw frame"
+)
+print(
+    f"first frame (context, caches): {t_first * 1e3:.0f} ms;  SLIC (mask generator, once): "
+    f"{t_slic * 1e3:.0f} ms"
+)
 for key, v in times.items():
     v = np.asarray(v) * 1e3
     print(f"{key:>13}: median {np.median(v):6.1f} ms   p90 {np.percentile(v, 90):6.1f} ms")
@@ -142,9 +151,11 @@ for key, v in cpu.items():
     print(f"{key:>13}: median {np.median(v):6.1f} ms   p90 {np.percentile(v, 90):6.1f} ms")
 print(f"load average while running: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 tot = np.median(times["total"])
-print(f"mesh + render + vote: median {tot * 1e3:.1f} ms -> {1.0 / tot:.1f} frames/s "
-      "(render includes the GL draw, the distortion remap and the class lookup)")
+print(
+    f"mesh + render + vote: median {tot * 1e3:.1f} ms -> {1.0 / tot:.1f} frames/s "
+    "(render includes the GL draw, the distortion remap and the class lookup)"
+)
 print(f"trajectory of {n} frames (incl. the extra timing-only GL draw): {wall:.2f} s")
 c = np.sum(classes, axis=0)
-print("label mix: sky %.1f%%, unknown %.1f%%, land %.1f%%" % (
-    100 * c[254] / c.sum(), 100 * c[255] / c.sum(), 100 * c[:254].sum() / c.sum()))
+frac = 100 * c / c.sum()
+print(f"label mix: sky {frac[254]:.1f}%, unknown {frac[255]:.1f}%, land {frac[:254].sum():.1f}%")

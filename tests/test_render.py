@@ -3,8 +3,9 @@
 The reference never touches autoseg.geo: pixels are undistorted with OpenCV's iterative inverse,
 rays rotated with scipy's Rotation (yaw/pitch/roll and the mount), the grid convergence and scale
 factor come from PROJ's ``get_factors`` and the map position from a pyproj Transformer; each ray
-is intersected in closed form with the terrain ``H = c + a dE + b dN`` including the Earth-curvature
-drop ``d^2 / 2R`` (a quadratic in the ray parameter), and the class is an analytic 10 m checkerboard.
+is intersected in closed form with the terrain ``H = c + a dE + b dN`` including the
+Earth-curvature drop ``d^2 / 2R`` (a quadratic in the ray parameter), and the class is an
+analytic 10 m checkerboard.
 """
 
 import cv2
@@ -63,7 +64,9 @@ def reference(camera, lat, lon, h_cam, ypr_deg, mount_ypr_deg, a, b, c):
     xy = cv2.undistortPointsIter(pix, camera.K, camera.dist_coeffs, None, None, crit).reshape(-1, 2)
     ray_cam = np.column_stack([xy, np.ones(len(xy))])
     cam_axes_in_body = np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float)  # forward camera
-    r_body_cam = Rotation.from_euler("ZYX", mount_ypr_deg, degrees=True).as_matrix() @ cam_axes_in_body
+    r_body_cam = (
+        Rotation.from_euler("ZYX", mount_ypr_deg, degrees=True).as_matrix() @ cam_axes_in_body
+    )
     r_ned_body = Rotation.from_euler("ZYX", ypr_deg, degrees=True).as_matrix()
     ray_ned = ray_cam @ (r_ned_body @ r_body_cam).T
     ray_ned /= np.linalg.norm(ray_ned, axis=1, keepdims=True)
@@ -90,7 +93,9 @@ def reference(camera, lat, lon, h_cam, ypr_deg, mount_ypr_deg, a, b, c):
     labels[np.degrees(np.arcsin(up)) > 0.3] = SKY
     # below the geometric horizon of the lowest terrain (flat cases) and far outside the window
     dip = np.arccos(R_EARTH / (R_EARTH + h_cam - c))
-    beyond = hit & (d > 2.0 * np.hypot(3000.0, 1500.0)) & (np.arcsin(up) < -dip - 1e-3) & (a == b == 0)
+    beyond = (
+        hit & (d > 2.0 * np.hypot(3000.0, 1500.0)) & (np.arcsin(up) < -dip - 1e-3) & (a == b == 0)
+    )
     shape = (camera.height, camera.width)
     return labels.reshape(shape), beyond.reshape(shape), (e0, n0)
 
@@ -102,13 +107,44 @@ def away_from_boundaries(ref, radius=2):
 
 
 CASES = {
-    # name: (lat, lon, height, vehicle yaw/pitch/roll deg, mount yaw/pitch/roll deg, a, b, c, distortion)
+    # name: (lat, lon, height, vehicle yaw/pitch/roll deg, mount yaw/pitch/roll deg,
+    #        plane a, b, c, distortion)
     "flat_oblique_pinhole": (40.0, -117.0, 120.0, (30, -30, 0), (0, 0, 0), 0.0, 0.0, 20.0, False),
     "flat_oblique_distorted": (40.0, -117.0, 120.0, (30, -30, 0), (0, 0, 0), 0.0, 0.0, 20.0, True),
-    "sloped_mount_roll_far_zone": (40.0, -114.1, 150.0, (200, -5, 12), (8, -30, 6), 0.06, -0.04, 35.0, True),
-    "sloped_steep_45_far_zone": (40.0, -114.1, 90.0, (-60, 2, -7), (0, -45, 0), -0.03, 0.05, 10.0, False),
+    "sloped_mount_roll_far_zone": (
+        40.0,
+        -114.1,
+        150.0,
+        (200, -5, 12),
+        (8, -30, 6),
+        0.06,
+        -0.04,
+        35.0,
+        True,
+    ),
+    "sloped_steep_45_far_zone": (
+        40.0,
+        -114.1,
+        90.0,
+        (-60, 2, -7),
+        (0, -45, 0),
+        -0.03,
+        0.05,
+        10.0,
+        False,
+    ),
     "horizon_sky_rows": (40.0, -114.1, 80.0, (110, -3, 4), (0, -12, 0), 0.0, 0.0, 0.0, True),
-    "horizon_sloped_pinhole": (40.0, -117.0, 60.0, (-20, 0, -3), (0, -15, 0), 0.0, 0.02, 5.0, False),
+    "horizon_sloped_pinhole": (
+        40.0,
+        -117.0,
+        60.0,
+        (-20, 0, -3),
+        (0, -15, 0),
+        0.0,
+        0.02,
+        5.0,
+        False,
+    ),
 }
 
 
@@ -122,8 +158,14 @@ def test_projection_matches_analytic_reference(renderers, name):
         [[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float
     )
     qx, qy, qz, qw = Rotation.from_matrix(r_mount).as_quat()
-    pose = camera_pose(lat, lon, h, quat_from_euler_zyx(*np.radians(ypr)), CameraMount((qw, qx, qy, qz)),
-                       MapFrame(CRS))
+    pose = camera_pose(
+        lat,
+        lon,
+        h,
+        quat_from_euler_zyx(*np.radians(ypr)),
+        CameraMount((qw, qx, qy, qz)),
+        MapFrame(CRS),
+    )
     mesh = build_mesh(terrain, pose, camera, SPEC)
     out = renderers[distorted].render(mesh, pose)
     assert out.labels.shape == (camera.height, camera.width)
@@ -150,14 +192,22 @@ def test_half_pixel_convention_depth_matches_analytic(renderers):
     """
     lat, lon, h = 40.0, -117.0, 100.0
     frame = MapFrame(CRS)
-    pose = camera_pose(lat, lon, h, quat_from_euler_zyx(0.4, np.radians(-35), np.radians(5)),
-                       CameraMount((0.5, 0.5, 0.5, 0.5)), frame)
+    pose = camera_pose(
+        lat,
+        lon,
+        h,
+        quat_from_euler_zyx(0.4, np.radians(-35), np.radians(5)),
+        CameraMount((0.5, 0.5, 0.5, 0.5)),
+        frame,
+    )
     e0, n0 = frame.to_map(lat, lon)
     terrain = make_terrain(float(e0), float(n0), 0.0, 0.0, 0.0)
     mesh = build_mesh(terrain, pose, PINHOLE, SPEC, curvature=False)
     depth = renderers[False].render_pinhole_depth(mesh, pose)
     v, u = np.mgrid[0 : PINHOLE.height, 0 : PINHOLE.width]
-    rays = np.stack([(u - PINHOLE.cx) / PINHOLE.fx, (v - PINHOLE.cy) / PINHOLE.fy, np.ones(u.shape)], -1)
+    rays = np.stack(
+        [(u - PINHOLE.cx) / PINHOLE.fx, (v - PINHOLE.cy) / PINHOLE.fy, np.ones(u.shape)], -1
+    )
     down = rays @ pose.R_render_cam[2]  # z component in the render frame of the z=1 ray
     with np.errstate(divide="ignore"):
         z = np.where(down < 0, -pose.height / down, 0.0)
@@ -168,8 +218,9 @@ def test_half_pixel_convention_depth_matches_analytic(renderers):
     assert np.percentile(rel, 99) < 1e-3
 
 
-@pytest.mark.parametrize("ypr,mount", [((0, 0, 0), (0, -90, 0)), ((45, 0, 20), (0, -45, 0)),
-                                        ((10, 0, -35), (0, -60, 0))])
+@pytest.mark.parametrize(
+    "ypr,mount", [((0, 0, 0), (0, -90, 0)), ((45, 0, 20), (0, -45, 0)), ((10, 0, -35), (0, -60, 0))]
+)
 def test_mesh_covers_everything_visible(renderers, ypr, mount):
     """Straight down, 45 deg down with roll, steep with strong roll: every pixel whose ray meets
     the ground inside the window gets a land class."""
@@ -180,8 +231,14 @@ def test_mesh_covers_everything_visible(renderers, ypr, mount):
         [[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float
     )
     qx, qy, qz, qw = Rotation.from_matrix(r_mount).as_quat()
-    pose = camera_pose(lat, lon, h, quat_from_euler_zyx(*np.radians(ypr)), CameraMount((qw, qx, qy, qz)),
-                       MapFrame(CRS))
+    pose = camera_pose(
+        lat,
+        lon,
+        h,
+        quat_from_euler_zyx(*np.radians(ypr)),
+        CameraMount((qw, qx, qy, qz)),
+        MapFrame(CRS),
+    )
     out = renderers[True].render(build_mesh(terrain, pose, DISTORTED, SPEC), pose)
     ground = np.isin(ref, CLASSES)
     assert ground.mean() > 0.3
@@ -191,8 +248,14 @@ def test_mesh_covers_everything_visible(renderers, ypr, mount):
 def test_unknown_ground_is_never_sky(renderers):
     lat, lon, h = 40.0, -117.0, 120.0
     frame = MapFrame(CRS)
-    pose = camera_pose(lat, lon, h, quat_from_euler_zyx(0.0, np.radians(-25), 0.0),
-                       CameraMount((0.5, 0.5, 0.5, 0.5)), frame)
+    pose = camera_pose(
+        lat,
+        lon,
+        h,
+        quat_from_euler_zyx(0.0, np.radians(-25), 0.0),
+        CameraMount((0.5, 0.5, 0.5, 0.5)),
+        frame,
+    )
     e0, n0 = frame.to_map(lat, lon)
     terrain = make_terrain(float(e0), float(n0), 0.0, 0.0, 0.0)
     lc = terrain.landcover.copy()
@@ -217,8 +280,22 @@ def test_unknown_ground_is_never_sky(renderers):
 
 def test_renderer_rejects_mesh_of_another_pose(renderers):
     frame = MapFrame(CRS)
-    p1 = camera_pose(40.0, -117.0, 100.0, quat_from_euler_zyx(0, -0.5, 0), CameraMount((0.5, 0.5, 0.5, 0.5)), frame)
-    p2 = camera_pose(40.001, -117.0, 100.0, quat_from_euler_zyx(0, -0.5, 0), CameraMount((0.5, 0.5, 0.5, 0.5)), frame)
+    p1 = camera_pose(
+        40.0,
+        -117.0,
+        100.0,
+        quat_from_euler_zyx(0, -0.5, 0),
+        CameraMount((0.5, 0.5, 0.5, 0.5)),
+        frame,
+    )
+    p2 = camera_pose(
+        40.001,
+        -117.0,
+        100.0,
+        quat_from_euler_zyx(0, -0.5, 0),
+        CameraMount((0.5, 0.5, 0.5, 0.5)),
+        frame,
+    )
     e0, n0 = frame.to_map(40.0, -117.0)
     mesh = build_mesh(make_terrain(float(e0), float(n0), 0, 0, 0), p1, PINHOLE, SPEC)
     with pytest.raises(ValueError, match="another pose"):
@@ -241,8 +318,8 @@ ref, _, (e0, n0) = reference(DISTORTED, lat, lon, h, ypr, mypr, a, b, c)
 r_mount = Rotation.from_euler("ZYX", mypr, degrees=True).as_matrix() @ np.array(
     [[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float)
 qx, qy, qz, qw = Rotation.from_matrix(r_mount).as_quat()
-pose = camera_pose(lat, lon, h, quat_from_euler_zyx(*np.radians(ypr)), CameraMount((qw, qx, qy, qz)),
-                   MapFrame(CRS))
+q = quat_from_euler_zyx(*np.radians(ypr))
+pose = camera_pose(lat, lon, h, q, CameraMount((qw, qx, qy, qz)), MapFrame(CRS))
 with LabelRenderer(DISTORTED) as r:
     out = r.render(build_mesh(make_terrain(e0, n0, a, b, c), pose, DISTORTED, SPEC), pose)
 np.save({out!r}, out.labels)
@@ -262,8 +339,12 @@ def test_osmesa_and_egl_give_the_same_labels(tmp_path):
     for plat in ("egl", platform):
         out = tmp_path / f"{plat}.npy"
         env = dict(os.environ, PYOPENGL_PLATFORM=plat)
-        subprocess.run([sys.executable, "-c", _PLATFORM_SCRIPT.format(tests=tests, out=str(out))],
-                       env=env, check=True, timeout=300)
+        subprocess.run(
+            [sys.executable, "-c", _PLATFORM_SCRIPT.format(tests=tests, out=str(out))],
+            env=env,
+            check=True,
+            timeout=300,
+        )
         paths[plat] = np.load(out)
     same = (paths["egl"] == paths[platform]).mean()
     assert same > 0.999, same

@@ -35,7 +35,9 @@ def test_sample_height_bilinear_is_exact_on_a_plane():
 
 def test_sample_height_nan_outside_and_near_nodata():
     t = plane_terrain()
-    assert np.isnan(t.sample_height(np.array([X0 - 5, X0 + 3001]), np.array([Y1 - 10, Y1 - 10]))).all()
+    assert np.isnan(
+        t.sample_height(np.array([X0 - 5, X0 + 3001]), np.array([Y1 - 10, Y1 - 10]))
+    ).all()
     el = t.elevation.copy()
     el[100, 100] = np.nan
     t2 = SemanticTerrain(t.landcover, t.landcover_transform, el, t.elevation_transform, CRS)
@@ -54,7 +56,12 @@ def test_sample_class_nearest_and_outside():
 
 def test_from_rasters_validates_crs_and_nodata():
     lc = GeoRaster(np.array([[[1, 0], [3, 4]]], np.uint8), Affine(10, 0, X0, 0, -10, Y1), CRS, 0)
-    el = GeoRaster(np.array([[[1.0, -9999.0], [3.0, 4.0]]], np.float32), Affine(10, 0, X0, 0, -10, Y1), CRS, -9999.0)
+    el = GeoRaster(
+        np.array([[[1.0, -9999.0], [3.0, 4.0]]], np.float32),
+        Affine(10, 0, X0, 0, -10, Y1),
+        CRS,
+        -9999.0,
+    )
     t = SemanticTerrain.from_rasters(lc, el)
     assert t.landcover[0, 1] == 255 and np.isnan(t.elevation[0, 1])
     other = GeoRaster(el.data, el.transform, "EPSG:32612", None)
@@ -78,8 +85,14 @@ def test_ring_radii_geometric():
 def _pose(t, ypr_deg, h=200.0):
     frame = MapFrame(CRS)
     lat, lon = frame.to_geographic(X0 + 1500.0, Y1 - 1500.0)
-    return camera_pose(float(lat), float(lon), h, quat_from_euler_zyx(*np.radians(ypr_deg)),
-                       CameraMount((0.5, 0.5, 0.5, 0.5)), frame)
+    return camera_pose(
+        float(lat),
+        float(lon),
+        h,
+        quat_from_euler_zyx(*np.radians(ypr_deg)),
+        CameraMount((0.5, 0.5, 0.5, 0.5)),
+        frame,
+    )
 
 
 def test_build_mesh_geometry_classes_and_static_faces():
@@ -119,7 +132,9 @@ def test_straight_down_view_gets_full_circle():
     cam = CameraModel(320, 256, 300.0, 300.0, 159.5, 127.5)
     m = build_mesh(t, _pose(t, (0.0, -90.0, 0.0)), cam, MeshSpec(forward_m=500.0, lateral_m=500.0))
     az = np.arctan2(m.vertices[:, 1], m.vertices[:, 0])
-    hist = np.histogram(az[np.hypot(m.vertices[:, 0], m.vertices[:, 1]) > 1], bins=12, range=(-np.pi, np.pi))[0]
+    hist = np.histogram(
+        az[np.hypot(m.vertices[:, 0], m.vertices[:, 1]) > 1], bins=12, range=(-np.pi, np.pi)
+    )[0]
     assert np.all(hist > 0)
 
 
@@ -140,6 +155,10 @@ def test_known_class_marks_unknown_elevation_and_extent():
     el[:10, :10] = np.nan
     t2 = SemanticTerrain(lc, Affine(10, 0, X0, 0, -10, Y1), el, t.elevation_transform, CRS)
     k2 = t2.known_class
-    assert (k2[:29, :29] == 255).all() and (k2[40:150, 40:150] == 0).all() and (k2[150:] == 255).all()
-    np.testing.assert_array_equal(t2.sample_known_class(np.array([X0 + 5.0, X0 + 505.0]),
-                                                        np.array([Y1 - 5.0, Y1 - 505.0])), [255, 0])
+    assert (
+        (k2[:29, :29] == 255).all() and (k2[40:150, 40:150] == 0).all() and (k2[150:] == 255).all()
+    )
+    np.testing.assert_array_equal(
+        t2.sample_known_class(np.array([X0 + 5.0, X0 + 505.0]), np.array([Y1 - 5.0, Y1 - 505.0])),
+        [255, 0],
+    )

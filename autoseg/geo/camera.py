@@ -60,7 +60,9 @@ class CameraModel:
                 raise ValueError(f"camera {name} must be finite, got {value}")
             object.__setattr__(self, name, value)
         if self.fx <= 0 or self.fy <= 0:
-            raise ValueError(f"camera focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+            raise ValueError(
+                f"camera focal lengths must be positive, got fx={self.fx}, fy={self.fy}"
+            )
 
     @property
     def K(self) -> np.ndarray:  # noqa: N802 (the usual name)
@@ -121,9 +123,7 @@ class CameraModel:
             out[:, 0] = (uv[:, 0, 0] - self.cx) / self.fx
             out[:, 1] = (uv[:, 0, 1] - self.cy) / self.fy
             return out
-        und = cv2.undistortPointsIter(
-            uv, self.K, self.dist_coeffs, None, None, UNDISTORT_CRITERIA
-        )
+        und = cv2.undistortPointsIter(uv, self.K, self.dist_coeffs, None, None, UNDISTORT_CRITERIA)
         return und.reshape(-1, 2)
 
     def pixel_rays(self) -> np.ndarray:
@@ -134,7 +134,7 @@ class CameraModel:
         return _pixel_rays(self)
 
     def normalized_pixel_grid(self) -> np.ndarray:
-        """Undistorted normalised coordinates ``(x/z, y/z)`` of every raw pixel centre, ``(H, W, 2)``.
+        """Undistorted normalised ``(x/z, y/z)`` of every raw pixel centre, ``(H, W, 2)``.
 
         Cached like :meth:`pixel_rays`; read-only.
         """
@@ -177,7 +177,9 @@ class CameraMount:
         q = np.asarray(self.quaternion_wxyz, dtype=np.float64).ravel()
         t = np.asarray(self.translation_m, dtype=np.float64).ravel()
         if q.size != 4 or not np.all(np.isfinite(q)):
-            raise ValueError(f"mount quaternion_wxyz must be 4 finite numbers (w, x, y, z), got {q}")
+            raise ValueError(
+                f"mount quaternion_wxyz must be 4 finite numbers (w, x, y, z), got {q}"
+            )
         n = float(np.linalg.norm(q))
         if abs(n - 1.0) > UNIT_TOLERANCE:
             raise ValueError(

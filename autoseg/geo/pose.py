@@ -151,8 +151,12 @@ def camera_pose(
     metres).
     """
     return camera_poses(
-        np.array([lat]), np.array([lon]), np.array([height_orthometric]),
-        np.asarray(q_ned_body, dtype=np.float64).reshape(1, 4), mount, frame,
+        np.array([lat]),
+        np.array([lon]),
+        np.array([height_orthometric]),
+        np.asarray(q_ned_body, dtype=np.float64).reshape(1, 4),
+        mount,
+        frame,
     )[0]
 
 
@@ -178,14 +182,16 @@ def map_to_render(
     out[..., 1] = (n - pose.position_map[1]) * inv_k
     out[..., 2] = h - pose.position_map[2]
     if curvature:
-        out[..., 2] -= (1.0 - refraction) * (out[..., 0] ** 2 + out[..., 1] ** 2) / (
-            2.0 * EARTH_RADIUS_M
+        out[..., 2] -= (
+            (1.0 - refraction) * (out[..., 0] ** 2 + out[..., 1] ** 2) / (2.0 * EARTH_RADIUS_M)
         )
     return out
 
 
-def render_to_map_xy(x: np.ndarray, y: np.ndarray, pose: CameraPose) -> tuple[np.ndarray, np.ndarray]:
-    """Render-frame horizontal coordinates back to map ``(E, N)``: ``E = E0 + k x``, ``N = N0 + k y``."""
+def render_to_map_xy(
+    x: np.ndarray, y: np.ndarray, pose: CameraPose
+) -> tuple[np.ndarray, np.ndarray]:
+    """Render-frame horizontal coordinates to map ``(E, N)``: ``E = E0 + k x``, ``N = N0 + k y``."""
     k = pose.scale_factor
     return (
         pose.position_map[0] + k * np.asarray(x, dtype=np.float64),
@@ -193,8 +199,9 @@ def render_to_map_xy(x: np.ndarray, y: np.ndarray, pose: CameraPose) -> tuple[np
     )
 
 
-def render_to_map(points: np.ndarray, pose: CameraPose, curvature: bool = True,
-                  refraction: float = 0.0) -> np.ndarray:
+def render_to_map(
+    points: np.ndarray, pose: CameraPose, curvature: bool = True, refraction: float = 0.0
+) -> np.ndarray:
     """Inverse of :func:`map_to_render`: render-frame points ``(..., 3)`` to map ``(E, N, H)``."""
     p = np.asarray(points, dtype=np.float64)
     out = np.empty_like(p)
@@ -203,7 +210,7 @@ def render_to_map(points: np.ndarray, pose: CameraPose, curvature: bool = True,
     out[..., 1] = n
     out[..., 2] = p[..., 2] + pose.position_map[2]
     if curvature:
-        out[..., 2] += (1.0 - refraction) * (p[..., 0] ** 2 + p[..., 1] ** 2) / (
-            2.0 * EARTH_RADIUS_M
+        out[..., 2] += (
+            (1.0 - refraction) * (p[..., 0] ** 2 + p[..., 1] ** 2) / (2.0 * EARTH_RADIUS_M)
         )
     return out

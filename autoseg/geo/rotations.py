@@ -1,6 +1,7 @@
 """Unit quaternions and rotation matrices (Hamilton, scalar first; see docs/conventions.md).
 
-``q_A_B`` maps vectors in frame B to frame A (active rotation): ``v_A = quat_to_matrix(q_A_B) @ v_B``.
+``q_A_B`` maps vectors in frame B to frame A (active rotation):
+``v_A = quat_to_matrix(q_A_B) @ v_B``.
 All functions are vectorised over leading dimensions.
 """
 
@@ -12,7 +13,7 @@ UNIT_TOLERANCE = 1e-3
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of unit quaternion(s) ``q = (w, x, y, z)``, shape ``(..., 4) -> (..., 3, 3)``."""
+    """Rotation matrix of unit quaternion(s) ``q = (w, x, y, z)``: ``(..., 4) -> (..., 3, 3)``."""
     q = np.asarray(q, dtype=np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     w, x, y, z = np.moveaxis(q, -1, 0)
@@ -30,7 +31,7 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of rotation matrix/matrices ``(..., 3, 3)``."""
+    """Unit quaternion ``(w, x, y, z)``, ``w >= 0``, of rotation matrices ``(..., 3, 3)``."""
     r = np.asarray(r, dtype=np.float64)
     m = r.reshape(-1, 3, 3)
     out = np.empty((m.shape[0], 4))

@@ -35,7 +35,7 @@ def utm_zone_number(lat: float, lon: float) -> int:
 
 
 def utm_crs_for(lat: float, lon: float) -> str:
-    """The WGS84 UTM CRS containing a position: ``"EPSG:326zz"`` (north) or ``"EPSG:327zz"`` (south)."""
+    """The WGS84 UTM CRS of a position: ``"EPSG:326zz"`` (north) or ``"EPSG:327zz"`` (south)."""
     zone = utm_zone_number(lat, lon)
     return f"EPSG:{32600 + zone if lat >= 0 else 32700 + zone}"
 
@@ -88,7 +88,9 @@ class MapFrame:
         """The UTM map frame of a position (e.g. a campaign's first valid pose)."""
         return cls(utm_crs_for(lat, lon))
 
-    def to_map(self, lat: np.ndarray | float, lon: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    def to_map(
+        self, lat: np.ndarray | float, lon: np.ndarray | float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """WGS84 degrees to map ``(E, N)`` metres (vectorised; arrays of the inputs' shape)."""
         lat = np.asarray(lat, dtype=np.float64)
         lon = np.asarray(lon, dtype=np.float64)
@@ -99,7 +101,9 @@ class MapFrame:
         self, e: np.ndarray | float, n: np.ndarray | float
     ) -> tuple[np.ndarray, np.ndarray]:
         """Map ``(E, N)`` metres to WGS84 ``(lat, lon)`` degrees (vectorised)."""
-        lon, lat = self._inv.transform(np.asarray(e, dtype=np.float64), np.asarray(n, dtype=np.float64))
+        lon, lat = self._inv.transform(
+            np.asarray(e, dtype=np.float64), np.asarray(n, dtype=np.float64)
+        )
         return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
 
     def convergence_rad(self, lat: np.ndarray | float, lon: np.ndarray | float) -> np.ndarray:

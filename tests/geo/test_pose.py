@@ -48,7 +48,9 @@ def test_mount_composition_matches_scipy():
     e, n = FRAME.to_map(40.0, -117.0)
     off = ned_to_enu_up @ r_ned_body @ np.array([0.3, -0.1, 0.2])
     k = FRAME.scale_factor(40.0, -117.0)
-    np.testing.assert_allclose(pose.position_map, [e + k * off[0], n + k * off[1], 80 + off[2]], atol=1e-6)
+    np.testing.assert_allclose(
+        pose.position_map, [e + k * off[0], n + k * off[1], 80 + off[2]], atol=1e-6
+    )
 
 
 def test_vectorised_poses_match_single():

@@ -13,7 +13,9 @@ def test_utm_crs_for():
         utm_crs_for(85.0, 0.0)
 
 
-@pytest.mark.parametrize("lat,lon", [(40.0, -114.1), (40.0, -119.5), (-30.0, -116.0), (5.0, -117.0)])
+@pytest.mark.parametrize(
+    "lat,lon", [(40.0, -114.1), (40.0, -119.5), (-30.0, -116.0), (5.0, -117.0)]
+)
 def test_convergence_sign_and_value_vs_proj(lat, lon):
     frame = MapFrame("EPSG:32611" if lat >= 0 else "EPSG:32711")
     gamma = frame.convergence_rad(lat, lon)
