@@ -162,3 +162,11 @@ def test_known_class_marks_unknown_elevation_and_extent():
         t2.sample_known_class(np.array([X0 + 5.0, X0 + 505.0]), np.array([Y1 - 5.0, Y1 - 505.0])),
         [255, 0],
     )
+
+
+def test_height_range_blocks():
+    t = plane_terrain(a=0.1, b=0.0, c=50.0)  # height grows eastwards: 50 .. 350 m
+    lo, hi = t.height_range(X0 + 1000.0, Y1 - 2000.0, X0 + 1500.0, Y1 - 1000.0)
+    assert lo <= 50.0 + 0.1 * 1000.0 and hi >= 50.0 + 0.1 * 1500.0
+    assert hi - lo < 0.1 * 500.0 + 2 * 0.1 * 64 * 3.0 + 1.0  # block-conservative, not global
+    assert np.isnan(t.height_range(X0 - 900.0, Y1 - 100.0, X0 - 10.0, Y1 - 10.0)[0])
