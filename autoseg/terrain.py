@@ -9,7 +9,8 @@ horizontal sector the camera can see and clipped to a window of ``forward_m`` ah
 ``backward_m`` behind and ``lateral_m`` across (in the heading of the optical axis). Ring radii grow
 geometrically from ``near_spacing_m`` (full raster resolution) at the nadir to the window's far
 corner, so the mesh is fine where the camera looks close and coarse far away (the paper's
-250 x 200 points for 10 km x 8 km). When the nadir or the zenith is inside the field of view
+250 x 200 points for 10 km x 8 km). The rings are spent only over the distances at which terrain
+can be seen (bounded with a block min/max of the DEM and the rays' elevation extremes). When the nadir or the zenith is inside the field of view
 (steep views, straight down), the sector is the full circle. Rings beyond the window edge are
 clamped to it (degenerate triangles, harmless), so the index buffer is static.
 """
