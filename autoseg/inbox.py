@@ -90,12 +90,15 @@ def scan_folder(path: Path) -> FolderScan:
     for traj in trajectories:
         listed = _listed_frames(traj)
         if listed is None:
-            missing.append(f"trajectories/{traj.name}/frames.csv is not there (or not readable) yet")
+            missing.append(
+                f"trajectories/{traj.name}/frames.csv is not there (or not readable) yet"
+            )
             continue
         absent = [f for f in listed if not f.is_file()]
         if absent:
             missing.append(
-                f"trajectories/{traj.name}: {len(absent)} of {len(listed)} listed frames not there yet "
+                f"trajectories/{traj.name}: {len(absent)} of {len(listed)} listed frames not "
+                "there yet "
                 f"(first: {absent[0].relative_to(traj).as_posix()})"
             )
     return FolderScan(path.name, path, files, missing, (path / READY_MARKER).exists())
@@ -111,7 +114,8 @@ def discover(inbox: Path, state_dir: Path | None = None) -> list[Path]:
         )
     skip = Path(state_dir).resolve() if state_dir else None
     return sorted(
-        p for p in inbox.iterdir()
+        p
+        for p in inbox.iterdir()
         if p.is_dir() and not p.name.startswith(".") and p.resolve() != skip
     )
 
@@ -237,20 +241,38 @@ def plan(
             decisions.append(Decision(scan.name, folder, "waiting", reason=reason))
             continue
         if not scan.marker and previous != scan.files:
-            decisions.append(Decision(scan.name, folder, "waiting",
-                                      reason="complete, waiting one more scan for it to stay unchanged"))
+            decisions.append(
+                Decision(
+                    scan.name,
+                    folder,
+                    "waiting",
+                    reason="complete, waiting one more scan for it to stay unchanged",
+                )
+            )
             continue
         try:
             key = manifest_hash(folder)
         except OSError as exc:  # a manifest file vanished mid-scan
-            decisions.append(Decision(scan.name, folder, "waiting", reason=f"manifest unreadable ({exc})"))
+            decisions.append(
+                Decision(scan.name, folder, "waiting", reason=f"manifest unreadable ({exc})")
+            )
             continue
         if entry.key == key:
-            action: Action = {"submitted": "known", "invalid": "known-invalid", "gave-up": "gave-up"}.get(
-                entry.status, "submit")
+            action: Action = {
+                "submitted": "known",
+                "invalid": "known-invalid",
+                "gave-up": "gave-up",
+            }.get(entry.status, "submit")
             if action != "submit":
-                decisions.append(Decision(scan.name, folder, action, key,
-                                          entry.error or f"flow run {entry.flow_run_id}"))
+                decisions.append(
+                    Decision(
+                        scan.name,
+                        folder,
+                        action,
+                        key,
+                        entry.error or f"flow run {entry.flow_run_id}",
+                    )
+                )
                 continue
         try:
             validate(folder)
@@ -266,20 +288,34 @@ def plan(
             entry.status = "gave-up"
             decisions.append(Decision(scan.name, folder, "gave-up", key, entry.error or ""))
             continue
-        decisions.append(Decision(scan.name, folder, "submit", key,
-                                  "new campaign" if not entry.history else "changed campaign"))
+        decisions.append(
+            Decision(
+                scan.name,
+                folder,
+                "submit",
+                key,
+                "new campaign" if not entry.history else "changed campaign",
+            )
+        )
     return decisions
 
 
 def record_submitted(ledger: Ledger, decision: Decision, flow_run_id: str) -> None:
     """Note that ``decision``'s campaign version got flow run ``flow_run_id``."""
     entry = ledger.entry(decision.name)
-    entry.status, entry.key, entry.flow_run_id, entry.error = "submitted", decision.key, flow_run_id, None
+    entry.status, entry.key, entry.flow_run_id, entry.error = (
+        "submitted",
+        decision.key,
+        flow_run_id,
+        None,
+    )
     entry.attempts, entry.updated = 0, _now()
     entry.history.append({"key": decision.key, "flow_run_id": flow_run_id, "at": entry.updated})
 
 
-def record_submit_failure(ledger: Ledger, decision: Decision, error: str, max_attempts: int = 3) -> None:
+def record_submit_failure(
+    ledger: Ledger, decision: Decision, error: str, max_attempts: int = 3
+) -> None:
     """Note a failed submission (retried on the next scans, ``max_attempts`` times in all)."""
     entry = ledger.entry(decision.name)
     entry.attempts += 1

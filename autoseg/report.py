@@ -26,16 +26,20 @@ from autoseg.outputs import atomic_write
 REPORT_NAME = "report.html"
 
 CSS = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:2rem;color:#1b1f24;max-width:1400px}
-h1{font-size:1.5rem;margin-bottom:.2rem} h2{font-size:1.2rem;margin-top:2rem;border-bottom:1px solid #d0d7de}
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:2rem;color:#1b1f24;
+  max-width:1400px}
+h1{font-size:1.5rem;margin-bottom:.2rem}
+h2{font-size:1.2rem;margin-top:2rem;border-bottom:1px solid #d0d7de}
 .meta{color:#57606a;font-size:.9rem} .cards{display:flex;gap:1rem;flex-wrap:wrap;margin:1rem 0}
 .card{border:1px solid #d0d7de;border-radius:6px;padding:.6rem 1rem;min-width:12rem}
 .card b{font-size:1.4rem;display:block}
 table{border-collapse:collapse;font-size:.9rem} th,td{border:1px solid #d0d7de;padding:.3rem .6rem}
-th{background:#f6f8fa;cursor:pointer;user-select:none;white-space:nowrap} td.n{text-align:right;font-variant-numeric:tabular-nums}
+th{background:#f6f8fa;cursor:pointer;user-select:none;white-space:nowrap}
+td.n{text-align:right;font-variant-numeric:tabular-nums}
 th[aria-sort=ascending]::after{content:" \\25B2"} th[aria-sort=descending]::after{content:" \\25BC"}
 tr.bad td{background:#fff5f5} figure{margin:1rem 0} figcaption{color:#57606a;font-size:.85rem}
-img{max-width:100%;border:1px solid #d0d7de} .plots{display:flex;flex-wrap:wrap;gap:1rem;align-items:flex-start}
+img{max-width:100%;border:1px solid #d0d7de}
+.plots{display:flex;flex-wrap:wrap;gap:1rem;align-items:flex-start}
 .plots figure{flex:1 1 380px} pre{background:#f6f8fa;padding:1rem;overflow:auto;font-size:.8rem}
 """
 
@@ -67,7 +71,9 @@ def _read_json(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
     except ValueError as exc:
-        raise ValueError(f"{path} is not valid JSON ({exc}); rerun the campaign to rewrite it") from exc
+        raise ValueError(
+            f"{path} is not valid JSON ({exc}); rerun the campaign to rewrite it"
+        ) from exc
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -79,7 +85,11 @@ def _fmt(value: Any, digits: int = 3) -> str:
 
 
 def _cell(value: Any, numeric: bool = True) -> str:
-    raw = "" if value is None or (isinstance(value, float) and not math.isfinite(value)) else str(value)
+    raw = (
+        ""
+        if value is None or (isinstance(value, float) and not math.isfinite(value))
+        else str(value)
+    )
     cls = ' class="n"' if numeric else ""
     return f'<td{cls} data-v="{html.escape(raw, quote=True)}">{_fmt(value)}</td>'
 
@@ -91,7 +101,8 @@ def _img(out: Path, path: Path, alt: str, embed: bool) -> str:
         src = "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
     else:
         src = path.relative_to(out).as_posix()
-    return f'<img src="{html.escape(src, quote=True)}" alt="{html.escape(alt, quote=True)}" loading="lazy">'
+    src, alt = html.escape(src, quote=True), html.escape(alt, quote=True)
+    return f'<img src="{src}" alt="{alt}" loading="lazy">'
 
 
 def _figure(out: Path, path: Path, caption: str, embed: bool) -> str:
@@ -100,7 +111,7 @@ def _figure(out: Path, path: Path, caption: str, embed: bool) -> str:
 
 
 def trajectory_rows(out: Path, metrics: dict) -> list[dict]:
-    """Per-trajectory summaries: from ``metrics.json``'s ``trajectories`` plus each trajectory's own file."""
+    """Per-trajectory summaries: ``metrics.json``'s ``trajectories`` + each trajectory's file."""
     layout = OutputLayout(out)
     listed = metrics.get("trajectories") or {}
     ids = list(listed) or sorted(p.parent.name for p in out.glob("*/metrics.json"))
@@ -129,7 +140,8 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
     layout = OutputLayout(out)
     if not layout.metrics.exists():
         raise FileNotFoundError(
-            f"{layout.metrics} does not exist: {out} is not the output folder of a finished campaign "
+            f"{layout.metrics} does not exist: {out} is not the output folder of a finished "
+            "campaign "
             "run (autoseg run CAMPAIGN --out OUT writes it)"
         )
     metrics = _read_json(layout.metrics)
@@ -139,8 +151,15 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
     class_set = metrics.get("class_set", "?")
     refiner = metrics.get("refiner", "?")
     rows = trajectory_rows(out, metrics)
-    class_names = next((list(r[k]["iou"]) for r in rows for k in ("refined", "projected")
-                        if isinstance(r.get(k), dict) and r[k].get("iou")), [])
+    class_names = next(
+        (
+            list(r[k]["iou"])
+            for r in rows
+            for k in ("refined", "projected")
+            if isinstance(r.get(k), dict) and r[k].get("iou")
+        ),
+        [],
+    )
 
     parts = [
         "<!DOCTYPE html>",
@@ -148,45 +167,67 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>autoseg report: {html.escape(name)}</title><style>{CSS}</style></head><body>",
         f"<h1>autoseg report: {html.escape(name)}</h1>",
-        f'<p class="meta">refiner <b>{html.escape(str(refiner))}</b> · class set <b>{html.escape(str(class_set))}</b>'
+        f'<p class="meta">refiner <b>{html.escape(str(refiner))}</b>'
+        f" · class set <b>{html.escape(str(class_set))}</b>"
         f" · campaign <code>{html.escape(str(run.get('campaign', '?')))}</code>"
         f" · outputs <code>{html.escape(str(out))}</code>"
         f" · report written {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}</p>",
     ]
     if metrics.get("mlflow"):
         link = str(metrics["mlflow"])
-        body = (f'<a href="{html.escape(link, quote=True)}">{html.escape(link)}</a>' if link.startswith("http")
-                else f"<code>{html.escape(link)}</code>")
+        body = (
+            f'<a href="{html.escape(link, quote=True)}">{html.escape(link)}</a>'
+            if link.startswith("http")
+            else f"<code>{html.escape(link)}</code>"
+        )
         parts.append(f'<p class="meta">MLflow run: {body}</p>')
 
     frames = metrics.get("frames", {})
-    cards = [("frames labelled", frames.get("done")), ("failed", frames.get("failed")),
-             ("skipped", frames.get("skipped"))]
+    cards = [
+        ("frames labelled", frames.get("done")),
+        ("failed", frames.get("failed")),
+        ("skipped", frames.get("skipped")),
+    ]
     for kind in ("projected", "refined"):
         summary = metrics.get(kind)
         if isinstance(summary, dict):
             cards.append((f"{kind} mIoU (dataset)", summary.get("dataset_miou")))
             cards.append((f"{kind} mIoU (trajectory-avg)", summary.get("trajectory_averaged_miou")))
-    parts.append('<div class="cards" id="summary">' + "".join(
-        f'<div class="card"><b>{_fmt(v)}</b>{html.escape(label)}</div>' for label, v in cards) + "</div>")
+    parts.append(
+        '<div class="cards" id="summary">'
+        + "".join(
+            f'<div class="card"><b>{_fmt(v)}</b>{html.escape(label)}</div>' for label, v in cards
+        )
+        + "</div>"
+    )
 
     # -- the sortable table ----------------------------------------------------------------
     heads = ["trajectory", "frames", "failed", "skipped", "projected mIoU", "refined mIoU"]
     heads += [f"IoU {c}" for c in class_names]
-    parts += ["<h2>Per-trajectory mIoU</h2>",
-              f'<p class="meta">{html.escape(str(class_set))} classes; per-class IoU of the refined labels. '
-              "Click a column to sort.</p>",
-              '<table class="sortable" id="trajectories"><thead><tr>'
-              + "".join(f"<th>{html.escape(h)}</th>" for h in heads) + "</tr></thead><tbody>"]
+    parts += [
+        "<h2>Per-trajectory mIoU</h2>",
+        f'<p class="meta">{html.escape(str(class_set))} classes; '
+        "per-class IoU of the refined labels. "
+        "Click a column to sort.</p>",
+        '<table class="sortable" id="trajectories"><thead><tr>'
+        + "".join(f"<th>{html.escape(h)}</th>" for h in heads)
+        + "</tr></thead><tbody>",
+    ]
     for r in rows:
         f = r.get("frames") or {}
         proj, ref = r.get("projected") or {}, r.get("refined") or {}
         iou = ref.get("iou") or proj.get("iou") or {}
         bad = ' class="bad"' if f.get("failed") else ""
         parts.append(
-            f"<tr{bad}>" + _cell(r["trajectory"], numeric=False) + _cell(f.get("done")) + _cell(f.get("failed"))
-            + _cell(f.get("skipped")) + _cell(proj.get("miou")) + _cell(ref.get("miou"))
-            + "".join(_cell(iou.get(c)) for c in class_names) + "</tr>"
+            f"<tr{bad}>"
+            + _cell(r["trajectory"], numeric=False)
+            + _cell(f.get("done"))
+            + _cell(f.get("failed"))
+            + _cell(f.get("skipped"))
+            + _cell(proj.get("miou"))
+            + _cell(ref.get("miou"))
+            + "".join(_cell(iou.get(c)) for c in class_names)
+            + "</tr>"
         )
     parts.append("</tbody></table>")
 
@@ -194,31 +235,59 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
     parts.append('<h2>Campaign plots</h2><div class="plots">')
     parts.append(_figure(out, layout.legend, f"legend ({class_set})", embed))
     for kind in ("projected", "refined"):
-        parts.append(_figure(out, layout.confusion_plot(kind), f"confusion matrix, {kind} labels", embed))
+        parts.append(
+            _figure(out, layout.confusion_plot(kind), f"confusion matrix, {kind} labels", embed)
+        )
     parts.append("</div>")
     for r in rows:
         tid = r["trajectory"]
-        parts.append(f'<h2 id="t-{html.escape(tid, quote=True)}">Trajectory {html.escape(tid)}</h2>')
-        parts.append('<div class="plots">'
-                     + _figure(out, layout.per_frame_plot(tid), f"{tid}: mIoU per frame along the trajectory", embed)
-                     + _figure(out, layout.samples(tid),
-                               f"{tid}: sample frames: thermal | projected | refined | ground truth", embed)
-                     + "</div>")
+        parts.append(
+            f'<h2 id="t-{html.escape(tid, quote=True)}">Trajectory {html.escape(tid)}</h2>'
+        )
+        parts.append(
+            '<div class="plots">'
+            + _figure(
+                out,
+                layout.per_frame_plot(tid),
+                f"{tid}: mIoU per frame along the trajectory",
+                embed,
+            )
+            + _figure(
+                out,
+                layout.samples(tid),
+                f"{tid}: sample frames: thermal | projected | refined | ground truth",
+                embed,
+            )
+            + "</div>"
+        )
         failures = r.get("failures") or []
         if failures:
-            parts.append(f"<details><summary>{len(failures)} failed or skipped frame(s)</summary><ul>"
-                         + "".join(f"<li><code>{html.escape(str(x.get('frame')))}</code>: "
-                                   f"{html.escape(str(x.get('reason')))}</li>" for x in failures)
-                         + "</ul></details>")
+            parts.append(
+                f"<details><summary>{len(failures)} failed or skipped frame(s)</summary><ul>"
+                + "".join(
+                    f"<li><code>{html.escape(str(x.get('frame')))}</code>: "
+                    f"{html.escape(str(x.get('reason')))}</li>"
+                    for x in failures
+                )
+                + "</ul></details>"
+            )
 
     # -- configuration ---------------------------------------------------------------------
     settings = run.get("settings") or {"refiner": refiner, "class_set": class_set}
-    parts += ["<h2>Configuration used</h2>",
-              f"<pre id=\"settings\">{html.escape(json.dumps(settings, indent=2))}</pre>"]
+    parts += [
+        "<h2>Configuration used</h2>",
+        f'<pre id="settings">{html.escape(json.dumps(settings, indent=2))}</pre>',
+    ]
     if config:
-        parts.append("<details open><summary>campaign.yaml (resolved)</summary>"
-                     f"<pre id=\"config\">{html.escape(json.dumps(config, indent=2))}</pre></details>")
-    extra = {k: run[k] for k in ("fingerprint", "terrain", "mlflow_run_id", "mlflow_tracking_uri") if run.get(k)}
+        parts.append(
+            "<details open><summary>campaign.yaml (resolved)</summary>"
+            f'<pre id="config">{html.escape(json.dumps(config, indent=2))}</pre></details>'
+        )
+    extra = {
+        k: run[k]
+        for k in ("fingerprint", "terrain", "mlflow_run_id", "mlflow_tracking_uri")
+        if run.get(k)
+    }
     if extra:
         parts.append(f"<pre>{html.escape(json.dumps(extra, indent=2))}</pre>")
     parts.append(f"<script>{JS}</script></body></html>")
@@ -236,7 +305,9 @@ def write_report(out: str | Path, *, embed: bool = False, path: str | Path | Non
     out = Path(out).resolve()
     target = Path(path).resolve() if path else out / REPORT_NAME
     if not embed and target.parent != out:
-        raise ValueError(f"a report outside {out} cannot link its images; pass embed=True to write {target}")
+        raise ValueError(
+            f"a report outside {out} cannot link its images; pass embed=True to write {target}"
+        )
     text = render_report(out, embed=embed)
     with atomic_write(target, "w") as fh:
         fh.write(text)

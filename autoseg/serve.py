@@ -122,24 +122,26 @@ class Stack:
         c = self.config
         env = dict(os.environ)
         env.setdefault("PREFECT_HOME", str(self.home / "prefect"))
-        env.update({
-            "AUTOSEG_HOME": str(self.home),
-            "AUTOSEG_ROOT": str(ROOT),
-            "AUTOSEG_POOL": c.pool,
-            "AUTOSEG_INBOX": str(Path(c.inbox or self.home / "inbox").resolve()),
-            "AUTOSEG_OUTPUTS": str(Path(c.outputs or self.home / "outputs").resolve()),
-            "AUTOSEG_INBOX_CRON": c.inbox_cron,
-            "PREFECT_API_URL": c.prefect_api_url,
-            "PREFECT_UI_API_URL": c.prefect_api_url,
-            "PREFECT_SERVER_API_HOST": c.host,
-            "PREFECT_SERVER_API_PORT": str(c.prefect_port),
-            "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
-            "MLFLOW_TRACKING_URI": c.mlflow_url,
-            "MLFLOW_DISABLE_TELEMETRY": "true",
-            "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false",
-            "PYOPENGL_PLATFORM": env.get("PYOPENGL_PLATFORM", "egl"),
-            "PYTHONUNBUFFERED": "1",
-        })
+        env.update(
+            {
+                "AUTOSEG_HOME": str(self.home),
+                "AUTOSEG_ROOT": str(ROOT),
+                "AUTOSEG_POOL": c.pool,
+                "AUTOSEG_INBOX": str(Path(c.inbox or self.home / "inbox").resolve()),
+                "AUTOSEG_OUTPUTS": str(Path(c.outputs or self.home / "outputs").resolve()),
+                "AUTOSEG_INBOX_CRON": c.inbox_cron,
+                "PREFECT_API_URL": c.prefect_api_url,
+                "PREFECT_UI_API_URL": c.prefect_api_url,
+                "PREFECT_SERVER_API_HOST": c.host,
+                "PREFECT_SERVER_API_PORT": str(c.prefect_port),
+                "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+                "MLFLOW_TRACKING_URI": c.mlflow_url,
+                "MLFLOW_DISABLE_TELEMETRY": "true",
+                "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false",
+                "PYOPENGL_PLATFORM": env.get("PYOPENGL_PLATFORM", "egl"),
+                "PYTHONUNBUFFERED": "1",
+            }
+        )
         env.update(c.env)
         return env
 
@@ -148,8 +150,15 @@ class Stack:
         self.logs.mkdir(parents=True, exist_ok=True)
         log = open(self.logs / f"{name}.log", "ab")  # noqa: SIM115 (closed in stop)
         self._handles.append(log)
-        proc = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
+        proc = subprocess.Popen(
+            argv,
+            env=env,
+            cwd=ROOT,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
         self.procs[name] = proc
         return proc
 
@@ -158,8 +167,10 @@ class Stack:
         proc = self.procs[name]
         while time.monotonic() < deadline:
             if proc.poll() is not None:
-                raise StackError(f"{name} exited with {proc.returncode} while starting; see "
-                                 f"{self.logs / (name + '.log')}")
+                raise StackError(
+                    f"{name} exited with {proc.returncode} while starting; see "
+                    f"{self.logs / (name + '.log')}"
+                )
             try:
                 with urllib.request.urlopen(url, timeout=2) as r:  # noqa: S310 (local URL)
                     if r.status == 200:
@@ -167,39 +178,88 @@ class Stack:
             except (urllib.error.URLError, OSError):
                 pass
             time.sleep(0.5)
-        raise StackError(f"{name} did not answer {url} within {self.config.startup_timeout_s:.0f} s; "
-                         f"see {self.logs / (name + '.log')}")
+        raise StackError(
+            f"{name} did not answer {url} within {self.config.startup_timeout_s:.0f} s; "
+            f"see {self.logs / (name + '.log')}"
+        )
 
     def start(self) -> Stack:
         """Start everything (see the module docstring); raises :class:`StackError`."""
         c = self.config
         for port, what in ((c.prefect_port, "Prefect"), (c.mlflow_port, "MLflow")):
             if not port_free(c.host, port):
-                raise StackError(f"port {c.host}:{port} for the {what} server is in use; stop what "
-                                 f"listens there or choose another port (autoseg serve --help)")
+                raise StackError(
+                    f"port {c.host}:{port} for the {what} server is in use; stop what "
+                    f"listens there or choose another port (autoseg serve --help)"
+                )
         env = self.environment()
         (self.home / "mlartifacts").mkdir(parents=True, exist_ok=True)
         Path(env["AUTOSEG_INBOX"]).mkdir(parents=True, exist_ok=True)
         Path(env["AUTOSEG_OUTPUTS"]).mkdir(parents=True, exist_ok=True)
         try:
-            self._spawn("prefect-server", [_bin("prefect"), "server", "start", "--host", c.host,
-                                           "--port", str(c.prefect_port)], env)
-            self._spawn("mlflow-server", [
-                _bin("mlflow"), "server", "--host", c.host, "--port", str(c.mlflow_port), "--workers", "1",
-                "--backend-store-uri", f"sqlite:///{self.home / 'mlflow.db'}",
-                "--artifacts-destination", (self.home / "mlartifacts").as_uri(),
-            ], env)
+            self._spawn(
+                "prefect-server",
+                [
+                    _bin("prefect"),
+                    "server",
+                    "start",
+                    "--host",
+                    c.host,
+                    "--port",
+                    str(c.prefect_port),
+                ],
+                env,
+            )
+            self._spawn(
+                "mlflow-server",
+                [
+                    _bin("mlflow"),
+                    "server",
+                    "--host",
+                    c.host,
+                    "--port",
+                    str(c.mlflow_port),
+                    "--workers",
+                    "1",
+                    "--backend-store-uri",
+                    f"sqlite:///{self.home / 'mlflow.db'}",
+                    "--artifacts-destination",
+                    (self.home / "mlartifacts").as_uri(),
+                ],
+                env,
+            )
             self._wait_http("prefect-server", f"{c.prefect_api_url}/health")
             self._wait_http("mlflow-server", f"{c.mlflow_url}/health")
             if c.deploy:
-                done = subprocess.run([sys.executable, str(DEPLOY_SCRIPT)], env=env, cwd=ROOT,
-                                      capture_output=True, text=True, timeout=300)
+                done = subprocess.run(
+                    [sys.executable, str(DEPLOY_SCRIPT)],
+                    env=env,
+                    cwd=ROOT,
+                    capture_output=True,
+                    text=True,
+                    timeout=300,
+                )
                 (self.logs / "deploy.log").write_text(done.stdout + done.stderr)
                 if done.returncode != 0:
-                    raise StackError(f"deploying failed ({done.returncode}):\n{done.stderr[-3000:]}")
+                    raise StackError(
+                        f"deploying failed ({done.returncode}):\n{done.stderr[-3000:]}"
+                    )
             if c.worker:
-                self._spawn("worker", [_bin("prefect"), "worker", "start", "--pool", c.pool, "--type",
-                                       "process", "--name", f"autoseg-{socket.gethostname()}"], env)
+                self._spawn(
+                    "worker",
+                    [
+                        _bin("prefect"),
+                        "worker",
+                        "start",
+                        "--pool",
+                        c.pool,
+                        "--type",
+                        "process",
+                        "--name",
+                        f"autoseg-{socket.gethostname()}",
+                    ],
+                    env,
+                )
         except BaseException:
             self.stop()
             raise
@@ -225,7 +285,11 @@ class Stack:
     def urls(self) -> dict[str, str]:
         """Where to look."""
         c = self.config
-        return {"Prefect UI": c.prefect_url, "Prefect API": c.prefect_api_url, "MLflow UI": c.mlflow_url}
+        return {
+            "Prefect UI": c.prefect_url,
+            "Prefect API": c.prefect_api_url,
+            "MLflow UI": c.mlflow_url,
+        }
 
     def __enter__(self) -> Stack:
         return self.start()
@@ -285,7 +349,11 @@ def serve(config: StackConfig, echo=print) -> None:  # noqa: ANN001 (a print-lik
         while not stop.wait(1.0):
             dead = {n: rc for n, rc in stack.alive().items() if rc is not None}
             if dead:
-                echo(f"stopping: {', '.join(f'{n} exited with {rc}' for n, rc in dead.items())}; see {stack.logs}")
+                echo(
+                    "stopping: "
+                    + ", ".join(f"{n} exited with {rc}" for n, rc in dead.items())
+                    + f"; see {stack.logs}"
+                )
                 break
     finally:
         echo("stopping ...")

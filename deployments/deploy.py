@@ -71,8 +71,10 @@ def load_config(path: Path = PREFECT_YAML, env: Mapping[str, str] | None = None)
     text = json.dumps(config)
     if "{{" in text:
         start = text.index("{{")
-        raise ValueError(f"{path}: placeholder {text[start:text.index('}}', start) + 2]} has no value; "
-                         "set that environment variable")
+        raise ValueError(
+            f"{path}: placeholder {text[start : text.index('}}', start) + 2]} has no value; "
+            "set that environment variable"
+        )
     for i, d in enumerate(config.get("deployments") or []):
         for key in ("name", "entrypoint"):
             if not d.get(key):
@@ -86,8 +88,11 @@ def schedules(deployment: Mapping[str, Any]) -> list:
 
     out = []
     for s in deployment.get("schedules") or []:
-        common = {"timezone": s.get("timezone"), "active": s.get("active", True),
-                  "parameters": s.get("parameters") or {}}
+        common = {
+            "timezone": s.get("timezone"),
+            "active": s.get("active", True),
+            "parameters": s.get("parameters") or {},
+        }
         if "cron" in s:
             out.append(Cron(s["cron"], **common))
         elif "interval" in s:
@@ -95,7 +100,9 @@ def schedules(deployment: Mapping[str, Any]) -> list:
         elif "rrule" in s:
             out.append(RRule(s["rrule"], **common))
         else:
-            raise ValueError(f"deployment {deployment['name']}: a schedule needs cron, interval or rrule: {s}")
+            raise ValueError(
+                f"deployment {deployment['name']}: a schedule needs cron, interval or rrule: {s}"
+            )
     return out
 
 
@@ -108,8 +115,14 @@ def ensure_work_pool(name: str, template: Path = WORK_POOL_JSON) -> None:
     base = json.loads(Path(template).read_text())
     with get_client(sync_client=True) as client:
         try:
-            client.create_work_pool(WorkPoolCreate(name=name, type="process", base_job_template=base,
-                                                   description="autoseg: flow runs as local processes"))
+            client.create_work_pool(
+                WorkPoolCreate(
+                    name=name,
+                    type="process",
+                    base_job_template=base,
+                    description="autoseg: flow runs as local processes",
+                )
+            )
         except ObjectAlreadyExists:
             client.update_work_pool(name, WorkPoolUpdate(base_job_template=base))
 
@@ -123,7 +136,9 @@ def deploy(config: Mapping[str, Any], only: list[str] | None = None) -> dict[str
     wanted = [d for d in config["deployments"] if not only or d["name"] in only]
     if only and len(wanted) != len(only):
         known = [d["name"] for d in config["deployments"]]
-        raise ValueError(f"unknown deployment(s) {sorted(set(only) - set(known))}; prefect.yaml has {known}")
+        raise ValueError(
+            f"unknown deployment(s) {sorted(set(only) - set(known))}; prefect.yaml has {known}"
+        )
     for pool in sorted({d["work_pool"]["name"] for d in wanted}):
         ensure_work_pool(pool)
     for d in wanted:
@@ -154,7 +169,9 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: deploy, or print the resolved configuration."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", action="append", help="deploy only this deployment (repeatable)")
-    parser.add_argument("--print", action="store_true", help="print the resolved configuration and exit")
+    parser.add_argument(
+        "--print", action="store_true", help="print the resolved configuration and exit"
+    )
     args = parser.parse_args(argv)
     try:
         config = load_config()
@@ -168,8 +185,11 @@ def main(argv: list[str] | None = None) -> int:
         from prefect.settings import PREFECT_API_URL
 
         if not PREFECT_API_URL.value():
-            print("error: PREFECT_API_URL is not set; point it at the Prefect server "
-                  "(e.g. http://127.0.0.1:4200/api, what `autoseg serve` starts)", file=sys.stderr)
+            print(
+                "error: PREFECT_API_URL is not set; point it at the Prefect server "
+                "(e.g. http://127.0.0.1:4200/api, what `autoseg serve` starts)",
+                file=sys.stderr,
+            )
             return 2
     for name, dep_id in deploy(config, args.only).items():
         print(f"deployed {name}: {dep_id}")

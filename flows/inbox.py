@@ -27,12 +27,19 @@ def validate_campaign(folder: Path) -> None:
     """Raise :class:`autoseg.config.CampaignError` when the campaign cannot be labelled."""
     camp = load_campaign(folder)
     if camp.frame_count == 0:
-        raise ValueError(f"{folder}: none of its frames can be labelled (all skipped: see `autoseg validate`)")
+        raise ValueError(
+            f"{folder}: none of its frames can be labelled (all skipped: see `autoseg validate`)"
+        )
 
 
 def report_markdown(inbox: str, decisions: list[lib.Decision], runs: dict[str, str]) -> str:
     """The scan as a markdown table (the flow run's artifact)."""
-    lines = [f"### Inbox scan of `{inbox}`", "", "| campaign | action | manifest | detail |", "|---|---|---|---|"]
+    lines = [
+        f"### Inbox scan of `{inbox}`",
+        "",
+        "| campaign | action | manifest | detail |",
+        "|---|---|---|---|",
+    ]
     for d in decisions:
         detail = d.reason.replace("|", "\\|").replace("\n", "<br>")
         if d.name in runs:
@@ -40,7 +47,10 @@ def report_markdown(inbox: str, decisions: list[lib.Decision], runs: dict[str, s
         lines.append(f"| {d.name} | **{d.action}** | {(d.key or '-')[:12]} | {detail} |")
     invalid = [d for d in decisions if d.action == "invalid"]
     if invalid:
-        lines += ["", "#### Invalid campaigns (fix them; they are checked again once their manifest changes)"]
+        lines += [
+            "",
+            "#### Invalid campaigns (fix them; they are checked again once their manifest changes)",
+        ]
         for d in invalid:
             lines += ["", f"**{d.name}**", "", "```", d.reason, "```"]
     if not decisions:
@@ -87,8 +97,12 @@ def inbox_flow(
         try:
             run = run_deployment(
                 deployment,
-                parameters={"campaign": str(d.path.resolve()), "out": str(out), "refiner": refiner,
-                            "class_set": class_set},
+                parameters={
+                    "campaign": str(d.path.resolve()),
+                    "out": str(out),
+                    "refiner": refiner,
+                    "class_set": class_set,
+                },
                 timeout=0,
                 as_subflow=False,
                 idempotency_key=lib.idempotency_key(d),
@@ -101,15 +115,20 @@ def inbox_flow(
         else:
             lib.record_submitted(ledger, d, str(run.id))
             runs[d.name] = str(run.id)
-            logger.info("%s (%s): started flow run %s, outputs in %s", d.name, d.reason, run.id, out)
+            logger.info(
+                "%s (%s): started flow run %s, outputs in %s", d.name, d.reason, run.id, out
+            )
         ledger.save()
     for d in decisions:
         if d.action == "invalid":
             logger.warning("invalid campaign %s: %s", d.name, d.reason)
         elif d.action == "waiting":
             logger.info("%s not ready: %s", d.name, d.reason)
-    create_markdown_artifact(markdown=report_markdown(str(inbox_dir), decisions, runs), key="autoseg-inbox",
-                             description="autoseg inbox scan")
+    create_markdown_artifact(
+        markdown=report_markdown(str(inbox_dir), decisions, runs),
+        key="autoseg-inbox",
+        description="autoseg inbox scan",
+    )
     by = lambda a: [d for d in decisions if d.action == a]  # noqa: E731
     return {
         "submitted": runs,

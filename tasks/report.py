@@ -1,4 +1,4 @@
-"""Prefect task: the static HTML report of a campaign run, logged to MLflow and linked in Prefect."""
+"""Prefect task: a campaign run's static HTML report, logged to MLflow and linked in Prefect."""
 
 from __future__ import annotations
 
@@ -34,7 +34,8 @@ def report_task(out_dir: str, mlflow_run_id: str | None = None) -> str:
         key="autoseg-report",
         link=path.resolve().as_uri(),
         link_text=f"{REPORT_NAME} ({path.parent.name})",
-        description="autoseg static report: per-trajectory mIoU table, plots, sample strips, configuration"
+        description="autoseg static report: per-trajectory mIoU table, plots, sample strips, "
+        "configuration"
         + (f"; also in MLflow run {mlflow_run_id} as {REPORT_NAME}" if mlflow_run_id else ""),
     )
     return str(path)

@@ -8,20 +8,34 @@ from pathlib import Path
 import pytest
 
 from autoseg.campaign import load_campaign
-from autoseg.inbox import Ledger, discover, output_folder, plan, record_submit_failure, record_submitted, scan_folder
+from autoseg.inbox import (
+    Ledger,
+    discover,
+    output_folder,
+    plan,
+    record_submit_failure,
+    record_submitted,
+    scan_folder,
+)
 from tests.test_config import GOOD
 
-POSES = "timestamp,lat,lon,alt,qw,qx,qy,qz\n0.0,37.0,-84.0,100.0,1,0,0,0\n10.0,37.001,-84.0,100.0,1,0,0,0\n"
+POSES = (
+    "timestamp,lat,lon,alt,qw,qx,qy,qz\n"
+    "0.0,37.0,-84.0,100.0,1,0,0,0\n10.0,37.001,-84.0,100.0,1,0,0,0\n"
+)
 
 
-def write_campaign(root: Path, frames: int = 3, present: int | None = None, poses: str = POSES) -> Path:
+def write_campaign(
+    root: Path, frames: int = 3, present: int | None = None, poses: str = POSES
+) -> Path:
     """A campaign folder that `load_campaign` accepts (frame files are placeholders)."""
     traj = root / "trajectories" / "t1"
     (traj / "frames").mkdir(parents=True, exist_ok=True)
     (root / "campaign.yaml").write_text(GOOD)
     (traj / "poses.csv").write_text(poses)
     (traj / "frames.csv").write_text(
-        "frame,timestamp\n" + "".join(f"frames/f{i:03d}.png,{1.0 + i}\n" for i in range(frames)))
+        "frame,timestamp\n" + "".join(f"frames/f{i:03d}.png,{1.0 + i}\n" for i in range(frames))
+    )
     for i in range(frames if present is None else present):
         (traj / "frames" / f"f{i:03d}.png").write_bytes(b"\x89PNG placeholder %d" % i)
     return root
@@ -37,13 +51,21 @@ def actions(decisions) -> dict[str, str]:
 
 def test_scan_lists_missing_frames_and_config(tmp_path):
     scan = scan_folder(write_campaign(tmp_path / "a", frames=4, present=1))
-    assert scan.missing == ["trajectories/t1: 3 of 4 listed frames not there yet (first: frames/f001.png)"]
-    assert set(scan.files) == {"campaign.yaml", "trajectories/t1/poses.csv", "trajectories/t1/frames.csv",
-                               "trajectories/t1/frames/f000.png"}
+    assert scan.missing == [
+        "trajectories/t1: 3 of 4 listed frames not there yet (first: frames/f001.png)"
+    ]
+    assert set(scan.files) == {
+        "campaign.yaml",
+        "trajectories/t1/poses.csv",
+        "trajectories/t1/frames.csv",
+        "trajectories/t1/frames/f000.png",
+    }
     (tmp_path / "b" / "trajectories" / "t1").mkdir(parents=True)
     scan = scan_folder(tmp_path / "b")
-    assert scan.missing == ["campaign.yaml is not there yet",
-                            "trajectories/t1/frames.csv is not there (or not readable) yet"]
+    assert scan.missing == [
+        "campaign.yaml is not there yet",
+        "trajectories/t1/frames.csv is not there (or not readable) yet",
+    ]
 
 
 def test_ready_after_two_identical_scans_then_known(tmp_path):
@@ -58,8 +80,9 @@ def test_ready_after_two_identical_scans_then_known(tmp_path):
     ledger.save()
     again = Ledger.load(ledger.path)
     assert actions(plan(inbox, again, validate)) == {"a": "known"}
-    assert again.entries["a"].history == [{"key": second[0].key, "flow_run_id": "run-1",
-                                           "at": again.entries["a"].updated}]
+    assert again.entries["a"].history == [
+        {"key": second[0].key, "flow_run_id": "run-1", "at": again.entries["a"].updated}
+    ]
     assert output_folder(tmp_path / "out", second[0]) == tmp_path / "out" / "a" / second[0].key[:12]
 
 

@@ -24,14 +24,19 @@ CLASS_SET = "cm6"
 
 def artifacts_dir(name: str) -> Path:
     """Where screenshots go: $AUTOSEG_TEST_ARTIFACTS (CI) or a temporary folder."""
-    root = Path(os.environ.get("AUTOSEG_TEST_ARTIFACTS") or Path(tempfile.gettempdir()) / "autoseg-test-artifacts")
+    root = Path(
+        os.environ.get("AUTOSEG_TEST_ARTIFACTS")
+        or Path(tempfile.gettempdir()) / "autoseg-test-artifacts"
+    )
     path = root / name
     path.mkdir(parents=True, exist_ok=True)
     return path
 
 
-def _trajectory(out: Path, tid: str, rng: np.random.Generator, accuracy: float, failed: int) -> dict:
-    """A trajectory's outputs as the pipeline writes them: labels vs truth -> metrics, plots, strip."""
+def _trajectory(
+    out: Path, tid: str, rng: np.random.Generator, accuracy: float, failed: int
+) -> dict:
+    """A trajectory's outputs as the pipeline writes them: metrics, plots, strip."""
     scheme = classes.scheme(CLASS_SET)
     layout = OutputLayout(out)
     c = scheme.num_classes
@@ -47,11 +52,17 @@ def _trajectory(out: Path, tid: str, rng: np.random.Generator, accuracy: float, 
             mats[kind] += cm
             per_frame[kind].append(mean_iou(cm))
         per_frame["frame"].append(f"f{i:03d}")
-    per_frame_miou_plot(per_frame["frame"], per_frame["projected"], per_frame["refined"], layout.per_frame_plot(tid))
+    per_frame_miou_plot(
+        per_frame["frame"], per_frame["projected"], per_frame["refined"], layout.per_frame_plot(tid)
+    )
     thermal8 = rng.integers(0, 255, (32, 40)).astype(np.uint8)
-    write_png_rgb(layout.samples(tid), sample_strip(thermal8, preds["projected"], preds["refined"], truth, scheme))
+    write_png_rgb(
+        layout.samples(tid),
+        sample_strip(thermal8, preds["projected"], preds["refined"], truth, scheme),
+    )
     summary = {
-        "trajectory": tid, "class_set": CLASS_SET,
+        "trajectory": tid,
+        "class_set": CLASS_SET,
         "frames": {"done": 3, "failed": failed, "skipped": 0, "with_ground_truth": 3},
         "failures": [{"frame": f"f9{k}", "reason": f"render failed {k}"} for k in range(failed)],
         "confusion": {k: v.tolist() for k, v in mats.items()},
@@ -69,14 +80,25 @@ def run_out(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("out")
     rng = np.random.default_rng(7)
-    summaries = [_trajectory(out, "t-b", rng, 0.5, 0), _trajectory(out, "t-a", rng, 0.8, 2),
-                 _trajectory(out, "t-c", rng, 0.3, 0)]
+    summaries = [
+        _trajectory(out, "t-b", rng, 0.5, 0),
+        _trajectory(out, "t-a", rng, 0.8, 2),
+        _trajectory(out, "t-c", rng, 0.3, 0),
+    ]
     result = report_campaign_task.fn(str(out), CLASS_SET, "slic", summaries)
-    result["trajectories"] = {s["trajectory"]: {k: s[k] for k in ("frames", "projected", "refined")} for s in summaries}
+    result["trajectories"] = {
+        s["trajectory"]: {k: s[k] for k in ("frames", "projected", "refined")} for s in summaries
+    }
     result["mlflow"] = "http://127.0.0.1:5000/#/experiments/1/runs/abc"
     write_json(out / "metrics.json", result)
-    write_json(out / "run.json", {"campaign": "/data/site-x", "settings": {"refiner": "slic", "class_set": CLASS_SET},
-                                  "config": {"name": "site-x <2024>", "camera": {"fx": 600.0}}})
+    write_json(
+        out / "run.json",
+        {
+            "campaign": "/data/site-x",
+            "settings": {"refiner": "slic", "class_set": CLASS_SET},
+            "config": {"name": "site-x <2024>", "camera": {"fx": 600.0}},
+        },
+    )
     return out, {s["trajectory"]: s for s in summaries}, result
 
 
@@ -119,12 +141,21 @@ def test_table_holds_every_trajectory_with_its_numbers(run_out):
     page.feed((write_report(out)).read_text())
     heads, *rows = page.rows
     names = list(classes.scheme(CLASS_SET).names)
-    assert heads == ["trajectory", "frames", "failed", "skipped", "projected mIoU", "refined mIoU",
-                     *[f"IoU {n}" for n in names]]
+    assert heads == [
+        "trajectory",
+        "frames",
+        "failed",
+        "skipped",
+        "projected mIoU",
+        "refined mIoU",
+        *[f"IoU {n}" for n in names],
+    ]
     assert [r[0] for r in rows] == ["t-b", "t-a", "t-c"]
     for r in rows:
         s = summaries[r[0]]
-        assert float(r[4]) == pytest.approx(s["projected"]["miou"]) and float(r[5]) == pytest.approx(s["refined"]["miou"])
+        assert float(r[4]) == pytest.approx(s["projected"]["miou"]) and float(
+            r[5]
+        ) == pytest.approx(s["refined"]["miou"])
         assert [float(v) for v in r[6:]] == pytest.approx([s["refined"]["iou"][n] for n in names])
         assert int(r[2]) == s["frames"]["failed"]
     # the accuracies were ordered: t-a > t-b > t-c
@@ -138,9 +169,19 @@ def test_images_are_relative_and_exist_and_text_is_escaped(run_out):
     text = render_report(out)
     page = _Page()
     page.feed(text)
-    assert sorted(page.imgs) == sorted(["legend.png", "confusion_projected.png", "confusion_refined.png",
-                                        "t-a/per_frame_miou.png", "t-a/samples.png", "t-b/per_frame_miou.png",
-                                        "t-b/samples.png", "t-c/per_frame_miou.png", "t-c/samples.png"])
+    assert sorted(page.imgs) == sorted(
+        [
+            "legend.png",
+            "confusion_projected.png",
+            "confusion_refined.png",
+            "t-a/per_frame_miou.png",
+            "t-a/samples.png",
+            "t-b/per_frame_miou.png",
+            "t-b/samples.png",
+            "t-c/per_frame_miou.png",
+            "t-c/samples.png",
+        ]
+    )
     assert all((out / src).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for src in page.imgs)
     assert "site-x &lt;2024&gt;" in text and "<2024>" not in text
     assert f"{result['refined']['dataset_miou']:.3f}" in text and "render failed 1" in text
@@ -169,16 +210,25 @@ def test_missing_metrics_is_a_clear_error(tmp_path):
 
 
 def test_renders_and_sorts_in_chromium(run_out, capsys):
-    """Opened from disk (file://) in headless Chromium with the network off: images load, sorting works."""
+    """From disk (file://) in headless Chromium, offline: images load, sorting works."""
     from playwright.sync_api import sync_playwright
 
     out, _, _ = run_out
     report = write_report(out)
     shots = artifacts_dir("report")
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=[
-            "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-            "--disable-component-update", "--disable-sync", "--no-first-run"])
+        browser = p.chromium.launch(
+            executable_path="/usr/bin/chromium",
+            args=[
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+            ],
+        )
         try:
             context = browser.new_context(offline=True)
             page = context.new_page()
@@ -194,7 +244,8 @@ def test_renders_and_sorts_in_chromium(run_out, capsys):
 
             def column(i):
                 return page.eval_on_selector_all(
-                    "#trajectories tbody tr", f"rows => rows.map(r => r.cells[{i}].textContent)")
+                    "#trajectories tbody tr", f"rows => rows.map(r => r.cells[{i}].textContent)"
+                )
 
             page.click("#trajectories th:nth-child(6)")  # refined mIoU, ascending
             assert column(0) == ["t-c", "t-b", "t-a"]

@@ -23,18 +23,30 @@ from tests.test_report import artifacts_dir
 
 pytestmark = pytest.mark.slow
 
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
     home = tmp_path_factory.mktemp("ops-home")
     config = StackConfig(
-        home=home, prefect_port=free_port(), mlflow_port=free_port(),
+        home=home,
+        prefect_port=free_port(),
+        mlflow_port=free_port(),
         inbox_cron="0 0 1 1 *",  # the scheduled inbox exists but does not fire during the test
-        env={"PREFECT_HOME": str(home / "prefect"), "PREFECT_WORKER_QUERY_SECONDS": "2",
-             "PREFECT_LOGGING_LEVEL": "INFO"},
+        env={
+            "PREFECT_HOME": str(home / "prefect"),
+            "PREFECT_WORKER_QUERY_SECONDS": "2",
+            "PREFECT_LOGGING_LEVEL": "INFO",
+        },
     )
     s = Stack(config)
     s.start()
@@ -43,8 +55,13 @@ def stack(tmp_path_factory):
     finally:
         pids = [p.pid for p in s.procs.values()]
         s.stop()
-        left = [pid for pid in pids if subprocess.run(["ps", "-o", "pid=", "-g", str(pid)],
-                                                       capture_output=True, text=True).stdout.strip()]
+        left = [
+            pid
+            for pid in pids
+            if subprocess.run(
+                ["ps", "-o", "pid=", "-g", str(pid)], capture_output=True, text=True
+            ).stdout.strip()
+        ]
         assert not left, f"process groups still alive after stop: {left}"
 
 
@@ -58,9 +75,18 @@ def ui_run(stack, tiny_campaign, tmp_path_factory):
     deployment = httpx.get(f"{api}/deployments/name/label-campaign/campaign", timeout=10).json()
     schema = deployment["parameter_openapi_schema"]["properties"]
     assert schema["refiner"]["enum"] == ["slic", "felzenszwalb", "none", "sam", "crf"]
-    assert schema["class_set"]["enum"] == ["cm6", "cm5", "cm3"] and schema["campaign"]["description"]
-    body = {"state": {"type": "SCHEDULED", "message": "Run from the Prefect UI"},
-            "parameters": {"campaign": str(campaign), "out": str(out), "refiner": "none", "class_set": "cm6"}}
+    assert (
+        schema["class_set"]["enum"] == ["cm6", "cm5", "cm3"] and schema["campaign"]["description"]
+    )
+    body = {
+        "state": {"type": "SCHEDULED", "message": "Run from the Prefect UI"},
+        "parameters": {
+            "campaign": str(campaign),
+            "out": str(out),
+            "refiner": "none",
+            "class_set": "cm6",
+        },
+    }
     r = httpx.post(f"{api}/deployments/{deployment['id']}/create_flow_run", json=body, timeout=10)
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
@@ -88,24 +114,41 @@ def test_outputs_metrics_and_artifacts(stack, ui_run):
     traj = metrics["trajectories"][tid]
     assert traj["frames"]["done"] >= 3 and traj["frames"]["failed"] == 0
     assert 0.0 < traj["refined"]["miou"] <= 1.0
-    for rel in ("report.html", "run.json", "legend.png", "confusion_refined.png", f"{tid}/samples.png",
-                f"{tid}/per_frame_miou.png"):
+    for rel in (
+        "report.html",
+        "run.json",
+        "legend.png",
+        "confusion_refined.png",
+        f"{tid}/samples.png",
+        f"{tid}/per_frame_miou.png",
+    ):
         assert (out / rel).exists(), rel
     # MLflow: the parent run and the trajectory run, with the same metric names
     exp = _mlflow(stack, "experiments/search", {"max_results": 10})["experiments"]
     exp_id = next(e["experiment_id"] for e in exp if e["name"] != "Default")
     runs = _mlflow(stack, "runs/search", {"experiment_ids": [exp_id]})["runs"]
-    by_level = {next(t["value"] for t in r["data"]["tags"] if t["key"] == "autoseg.level"): r for r in runs}
+    by_level = {
+        next(t["value"] for t in r["data"]["tags"] if t["key"] == "autoseg.level"): r for r in runs
+    }
     child = {m["key"]: m["value"] for m in by_level["trajectory"]["data"]["metrics"]}
     assert child["refined_mIoU_cm6"] == pytest.approx(traj["refined"]["miou"])
     assert child["frames_done"] == traj["frames"]["done"]
     parent_id = by_level["campaign"]["info"]["run_id"]
-    files = [f["path"] for f in httpx.get(f"{stack.config.mlflow_url}/api/2.0/mlflow/artifacts/list",
-                                          params={"run_id": parent_id}, timeout=10).json()["files"]]
+    files = [
+        f["path"]
+        for f in httpx.get(
+            f"{stack.config.mlflow_url}/api/2.0/mlflow/artifacts/list",
+            params={"run_id": parent_id},
+            timeout=10,
+        ).json()["files"]
+    ]
     assert "report.html" in files and "metrics.json" in files
     # Prefect artifacts on the flow run: the mIoU table and the report link
-    arts = httpx.post(f"{stack.config.prefect_api_url}/artifacts/filter",
-                      json={"artifacts": {"flow_run_id": {"any_": [run_id]}}}, timeout=10).json()
+    arts = httpx.post(
+        f"{stack.config.prefect_api_url}/artifacts/filter",
+        json={"artifacts": {"flow_run_id": {"any_": [run_id]}}},
+        timeout=10,
+    ).json()
     kinds = {a["key"]: a for a in arts}
     assert kinds["autoseg-miou"]["type"] == "markdown" and tid in kinds["autoseg-miou"]["data"]
     # (Prefect stores a link artifact as markdown `[text](url)`)
@@ -141,8 +184,14 @@ def test_review_in_the_browser(stack, ui_run, capsys):
             page.goto(f"{mlflow}/#/experiments/{exp_id}/runs/{child['info']['run_id']}")
             page.get_by_text("refined_mIoU_cm6", exact=True).first.wait_for(timeout=60_000)
             text = page.locator("body").inner_text()
-            assert re.search(r"refined_mIoU_cm6\s+" + re.escape(f"{miou:.4f}"[:-1]), text), text[:2000]
-            assert "projected_mIoU_cm6" in text and "refined_IoU_cm6_water" in text and "frames_done" in text
+            assert re.search(r"refined_mIoU_cm6\s+" + re.escape(f"{miou:.4f}"[:-1]), text), text[
+                :2000
+            ]
+            assert (
+                "projected_mIoU_cm6" in text
+                and "refined_IoU_cm6_water" in text
+                and "frames_done" in text
+            )
             page.screenshot(path=str(shots / "mlflow-trajectory-run.png"), full_page=True)
             # the Prefect UI shows the flow run completed
             page.goto(f"{stack.config.prefect_url}/runs/flow-run/{run_id}")
@@ -159,7 +208,9 @@ def test_review_in_the_browser(stack, ui_run, capsys):
             offline.wait_for_function("Array.from(document.images).every(i => i.complete)")
             widths = offline.eval_on_selector_all("img", "els => els.map(e => e.naturalWidth)")
             assert len(widths) >= 5 and min(widths) > 0
-            cells = offline.eval_on_selector_all("#trajectories tbody tr td", "els => els.map(e => e.textContent)")
+            cells = offline.eval_on_selector_all(
+                "#trajectories tbody tr td", "els => els.map(e => e.textContent)"
+            )
             assert cells[0] == tid and cells[5] == f"{miou:.3f}"
             offline.screenshot(path=str(shots / "report.png"), full_page=True)
         finally:

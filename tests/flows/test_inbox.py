@@ -28,7 +28,9 @@ def campaign_runs(deployment_id) -> list:
     from prefect.client.schemas.filters import DeploymentFilter, DeploymentFilterId
 
     with get_client(sync_client=True) as client:
-        return client.read_flow_runs(deployment_filter=DeploymentFilter(id=DeploymentFilterId(any_=[deployment_id])))
+        return client.read_flow_runs(
+            deployment_filter=DeploymentFilter(id=DeploymentFilterId(any_=[deployment_id]))
+        )
 
 
 def test_inbox_scans(api, tmp_path):
@@ -37,10 +39,10 @@ def test_inbox_scans(api, tmp_path):
     from flows.inbox import inbox_flow
 
     inbox, out = tmp_path / "inbox", tmp_path / "out"
-    write_campaign(inbox / "alpha")                        # copied in completely
-    write_campaign(inbox / "bravo", frames=4, present=1)   # half-copied
+    write_campaign(inbox / "alpha")  # copied in completely
+    write_campaign(inbox / "bravo", frames=4, present=1)  # half-copied
     bad = POSES.replace("10.0,37.001,-84.0,100.0,1,0,0,0", "10.0,37.001,-84.0,100.0,0.9,0.1,0,0")
-    write_campaign(inbox / "charlie", poses=bad)            # invalid (quaternion not unit)
+    write_campaign(inbox / "charlie", poses=bad)  # invalid (quaternion not unit)
 
     def scan():
         return inbox_flow(str(inbox), str(out), refiner="none", class_set="cm5")
@@ -49,7 +51,9 @@ def test_inbox_scans(api, tmp_path):
     assert first["submitted"] == {} and sorted(first["waiting"]) == ["alpha", "bravo", "charlie"]
     second = scan()
     assert list(second["submitted"]) == ["alpha"] and second["waiting"] == ["bravo"]
-    assert "charlie" in second["invalid"] and "poses.csv:3: quaternion" in second["invalid"]["charlie"]
+    assert (
+        "charlie" in second["invalid"] and "poses.csv:3: quaternion" in second["invalid"]["charlie"]
+    )
 
     # the half-copied campaign completes; alpha is copied in a second time (same content)
     write_campaign(inbox / "bravo", frames=4)
@@ -73,14 +77,19 @@ def test_inbox_scans(api, tmp_path):
         assert run.state.is_scheduled() and "inbox" in run.tags
 
     ledger = json.loads((inbox / ".autoseg-inbox" / "ledger.json").read_text())["campaigns"]
-    assert {k: v["status"] for k, v in ledger.items()} == {"alpha": "submitted", "bravo": "submitted",
-                                                          "charlie": "invalid"}
+    assert {k: v["status"] for k, v in ledger.items()} == {
+        "alpha": "submitted",
+        "bravo": "submitted",
+        "charlie": "invalid",
+    }
 
     # the last scan's artifact names the invalid campaign and its error
     with get_client(sync_client=True) as client:
         from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
 
-        arts = client.read_artifacts(artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=["autoseg-inbox"])))
+        arts = client.read_artifacts(
+            artifact_filter=ArtifactFilter(key=ArtifactFilterKey(any_=["autoseg-inbox"]))
+        )
     assert arts and any("charlie" in a.data and "quaternion" in a.data for a in arts)
 
 
