@@ -1,0 +1,118 @@
+import json
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+from autoseg.campaign import load_campaign
+from autoseg.layout import OutputLayout
+from autoseg.outputs import read_label_png
+from autoseg.pipeline import (
+    FrameLabeler,
+    LabelerCache,
+    LabelSettings,
+    camera_from_config,
+    label_frames,
+    mesh_spec_from_config,
+)
+from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain
+from tasks.labeling import frame_poses_for
+
+
+@pytest.fixture(scope="module")
+def setup(tiny_campaign, tmp_path_factory):
+    campaign = tmp_path_factory.mktemp("pipeline") / "campaign"
+    shutil.copytree(tiny_campaign, campaign)  # the tests below damage a frame
+    camp = load_campaign(campaign)
+    terrain, meta = load_prepared_terrain(prepare_terrain(camp, tmp_path_factory.mktemp("cache")))
+    camera, mount = camera_from_config(camp.config)
+    traj = camp.trajectories[0]
+    poses = frame_poses_for(camp, traj, traj.frames, terrain)
+
+    def make(refiner="slic", class_set="cm6"):
+        return FrameLabeler(terrain, camera, mount, campaign_map_frame(camp), landcover_scheme=meta["landcover_scheme"],
+                            settings=LabelSettings(refiner=refiner, class_set=class_set),
+                            mesh_spec=mesh_spec_from_config(camp.config))
+
+    return camp, traj, poses, make
+
+
+def test_label_frame_shapes_classes_and_timings(setup):
+    camp, traj, poses, make = setup
+    from autoseg import thermal
+
+    with make("slic", "cm3") as labeler:
+        result = labeler.label(thermal.read_frame(traj.frames[0].path), poses[0])
+    assert result.projected.shape == result.refined.shape == (128, 160)
+    assert set(np.unique(result.projected)) <= {0, 1, 2, 255}
+    assert (result.projected == 2).any()  # sky at the top of an oblique frame
+    assert result.thermal8.dtype == np.uint8
+    assert {"mesh_s", "render_s", "preprocess_s", "refine_s", "total_s"} <= set(result.timings)
+
+
+def test_wrong_frame_size_is_explained(setup):
+    _, _, poses, make = setup
+    with make("none") as labeler, pytest.raises(ValueError, match="camera in campaign.yaml is 160x128"):
+        labeler.label(np.zeros((100, 100), np.uint16), poses[0])
+
+
+def test_label_frames_writes_reuses_and_isolates_failures(setup, tmp_path):
+    camp, traj, poses, make = setup
+    layout = OutputLayout(tmp_path)
+    lut = camp.config.labels.lookup_table("cm6")
+    with make("none") as labeler:
+        outcomes = label_frames(labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a")
+        assert [o.status for o in outcomes] == ["done"] * len(traj.frames)
+        first = outcomes[0]
+        assert np.asarray(first.confusion_projected).shape == (6, 7)
+        # 'none' refinement: refined labels equal the projection
+        stem = traj.frames[0].stem
+        np.testing.assert_array_equal(read_label_png(layout.labels(traj.id, stem)),
+                                      read_label_png(layout.projected(traj.id, stem)))
+        # rerun with the same fingerprint reuses everything; a changed fingerprint redoes
+        again = label_frames(labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a")
+        assert {o.status for o in again} == {"reused"}
+        assert again[0].confusion_projected == first.confusion_projected
+        # a frame whose record is damaged or whose outputs are gone is redone
+        layout.record(traj.id, stem).write_text("{not json")
+        layout.overlay(traj.id, traj.frames[1].stem).unlink()
+        third = label_frames(labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a")
+        assert [o.status for o in third][:3] == ["done", "done", "reused"]
+        # a broken frame fails alone
+        traj.frames[2].path.write_bytes(b"garbage")
+        fourth = label_frames(labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="b")
+    statuses = [o.status for o in fourth]
+    assert statuses.count("failed") == 1 and statuses[2] == "failed"
+    assert str(traj.frames[2].path) in fourth[2].reason
+    assert json.loads(layout.record(traj.id, traj.frames[3].stem).read_text())["fingerprint"] == "b"
+
+
+def test_labeler_cache_is_per_thread_and_per_key():
+    built = []
+
+    class Fake:
+        def __init__(self, key):
+            self.key, self.closed = key, False
+            built.append(self)
+
+        def close(self):
+            self.closed = True
+
+    cache = LabelerCache()
+    a = cache.get("k1", lambda: Fake("k1"))
+    assert cache.get("k1", lambda: Fake("x")) is a
+    other = []
+    t = threading.Thread(target=lambda: other.append(cache.get("k1", lambda: Fake("k1-thread"))))
+    t.start()
+    t.join()
+    assert other[0] is not a and other[0].key == "k1-thread"
+    b = cache.get("k2", lambda: Fake("k2"))
+    assert b.key == "k2" and a.closed and not b.closed
+
+
+def test_settings_fingerprint_changes_with_settings():
+    a = LabelSettings("slic", "cm6").fingerprint()
+    assert a == LabelSettings("slic", "cm6").fingerprint()
+    assert a != LabelSettings("slic", "cm5").fingerprint() != LabelSettings("felzenszwalb", "cm6").fingerprint()
+    assert a != LabelSettings("slic", "cm6", {"n_segments": 200}).fingerprint()

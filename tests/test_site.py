@@ -1,0 +1,74 @@
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from autoseg.campaign import load_campaign
+from autoseg.config import CampaignError
+from autoseg.site import (
+    area_of_interest,
+    campaign_map_frame,
+    default_date_window,
+    layer_grid,
+    load_prepared_terrain,
+    open_layer,
+    prepare_terrain,
+)
+
+
+def test_area_of_interest_covers_poses_plus_window(tiny_campaign):
+    camp = load_campaign(tiny_campaign)
+    site = area_of_interest(camp)
+    assert site.crs == "EPSG:32616"  # Kentucky, zone 16 N
+    e, n = campaign_map_frame(camp).to_map(camp.trajectories[0].poses.lat, camp.trajectories[0].poses.lon)
+    reach = np.hypot(10_000, 4_000)
+    assert site.bounds[0] == pytest.approx(e.min() - reach) and site.bounds[3] == pytest.approx(n.max() + reach)
+
+
+def test_layer_grids_are_clipped_to_the_rasters_and_snapped(tiny_campaign):
+    camp = load_campaign(tiny_campaign)
+    site = area_of_interest(camp)
+    for kind, native in (("landcover", 10.0), ("elevation", 3.0)):
+        cfg = getattr(camp.config.sources, kind)
+        grid = layer_grid(site, kind, cfg, open_layer(camp, kind, cfg))
+        assert grid.resolution == pytest.approx(native, rel=0.05)
+        xmin, ymin, xmax, ymax = grid.bounds
+        assert site.bounds[0] <= xmin < xmax <= site.bounds[2] + grid.resolution
+        assert xmax - xmin < 10_000  # clipped to the raster (tiny's rasters span 3 km), not the 21 km window
+        assert xmin / grid.resolution == pytest.approx(round(xmin / grid.resolution))
+
+
+def test_prepare_terrain_is_cached_and_loads(tiny_campaign, tmp_path):
+    camp = load_campaign(tiny_campaign)
+    folder = prepare_terrain(camp, tmp_path)
+    meta = json.loads((folder / "terrain.json").read_text())
+    assert meta["landcover_scheme"] == "dynamic-world" and meta["crs"] == "EPSG:32616"
+    stamp = (folder / "landcover.tif").stat().st_mtime_ns
+    assert prepare_terrain(camp, tmp_path) == folder
+    assert (folder / "landcover.tif").stat().st_mtime_ns == stamp  # reused, not rewritten
+    terrain, _ = load_prepared_terrain(folder)
+    e, n = campaign_map_frame(camp).to_map(camp.trajectories[0].poses.lat[:1], camp.trajectories[0].poses.lon[:1])
+    assert np.isfinite(terrain.sample_height(e, n)).all()
+    assert terrain.sample_class(e, n)[0] in range(9)
+
+
+def test_raster_outside_the_site_is_a_clear_error(tiny_campaign, tmp_path):
+    campaign = tmp_path / "c"
+    shutil.copytree(tiny_campaign, campaign)
+    import rasterio
+    from affine import Affine
+
+    with rasterio.open(campaign / "rasters/dem_3m.tif") as ds:
+        data, profile = ds.read(), ds.profile
+    profile.update(crs="EPSG:32616", transform=Affine(3, 0, 200_000, 0, -3, 1_000_000))
+    with rasterio.open(campaign / "rasters/dem_3m.tif", "w", **profile) as ds:
+        ds.write(data)
+    camp = load_campaign(campaign)
+    with pytest.raises(CampaignError, match="does not overlap the flights' area"):
+        prepare_terrain(camp, tmp_path / "cache")
+
+
+def test_default_date_window():
+    start, end = default_date_window(1_717_200_000.0)  # 2024-06-01
+    assert (end - start).days == 364 and start.year == 2023 and end.year == 2024
