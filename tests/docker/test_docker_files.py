@@ -1,0 +1,199 @@
+"""docker/: the Dockerfile passes hadolint; docker-compose.yml is a coherent Compose file.
+
+No Docker engine runs here, so the compose file is checked the way `docker compose config` would
+reject it (unknown keys, bad interpolation, dangling references) plus what this stack needs: every
+`--flag` a service passes to prefect / mlflow exists in the installed CLIs, workers stop on SIGINT.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from functools import cache
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCKER = ROOT / "docker"
+HADOLINT = Path(sys.executable).parent / "hadolint"
+
+SERVICE_KEYS = {
+    "image",
+    "build",
+    "command",
+    "entrypoint",
+    "environment",
+    "env_file",
+    "volumes",
+    "ports",
+    "depends_on",
+    "healthcheck",
+    "restart",
+    "profiles",
+    "deploy",
+    "stop_signal",
+    "stop_grace_period",
+    "networks",
+    "user",
+    "working_dir",
+    "labels",
+    "logging",
+    "container_name",
+    "expose",
+    "shm_size",
+    "ulimits",
+    "cap_add",
+    "init",
+    "gpus",
+}
+TOP_KEYS = {"name", "services", "volumes", "networks", "configs", "secrets"}
+INTERPOLATION = re.compile(
+    r"\$(?:\$|\{(?P<braced>[A-Za-z_][A-Za-z0-9_]*)(?::?[-?+][^}]*)?\}|(?P<named>[A-Za-z_][A-Za-z0-9_]*))"
+)
+
+
+def hadolint(path: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(HADOLINT), "--no-color", str(path)], capture_output=True, text=True, timeout=60
+    )
+
+
+def test_dockerfile_passes_hadolint():
+    done = hadolint(DOCKER / "Dockerfile")
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_hadolint_does_reject_a_bad_dockerfile(tmp_path):
+    bad = tmp_path / "Dockerfile"
+    bad.write_text("FROM python\nRUN apt-get install curl\nRUN cd /tmp && pip install requests\n")
+    done = hadolint(bad)
+    assert done.returncode != 0
+    for rule in ("DL3006", "DL3008", "DL3013"):
+        assert rule in done.stdout
+
+
+def test_dockerfile_copies_what_exists_and_the_context_filter_keeps_it():
+    text = (DOCKER / "Dockerfile").read_text()
+    sources = [s for line in re.findall(r"^COPY (.+)$", text, re.M) for s in line.split()[:-1]]
+    assert sources, "no COPY lines"
+    for s in sources:
+        assert (ROOT / s).exists(), f"COPY {s}: not in the repository"
+    ignore = (DOCKER / "Dockerfile.dockerignore").read_text().split()
+    assert "**" in ignore and all(
+        f"!{s.rstrip('/')}/" in ignore or f"!{s}" in ignore for s in sources
+    )
+    assert "PYOPENGL_PLATFORM=egl" in text and "libosmesa6" in text and "libegl-mesa0" in text
+    assert re.search(r"^FROM system AS torch-cuda$", text, re.M)
+
+
+@pytest.fixture(scope="module")
+def compose() -> dict:
+    return yaml.safe_load((DOCKER / "docker-compose.yml").read_text())
+
+
+def _strings(node):
+    if isinstance(node, str):
+        yield node
+    elif isinstance(node, dict):
+        for k, v in node.items():
+            yield str(k)
+            yield from _strings(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _strings(v)
+
+
+def test_interpolation_is_well_formed(compose):
+    for s in _strings(compose):
+        rest = INTERPOLATION.sub("", s)
+        assert "$" not in rest, f"bad interpolation in {s!r} (write $$ for a literal $)"
+
+
+def test_structure_and_references(compose):
+    assert set(k for k in compose if not k.startswith("x-")) <= TOP_KEYS
+    services = compose["services"]
+    assert {"postgres", "prefect-server", "mlflow-server", "worker", "deploy"} <= set(services)
+    declared = set(compose.get("volumes") or {})
+    for name, svc in services.items():
+        unknown = set(svc) - SERVICE_KEYS
+        assert not unknown, f"{name}: unknown keys {unknown}"
+        assert "image" in svc or "build" in svc, name
+        if "build" in svc:
+            context = (DOCKER / svc["build"]["context"]).resolve()
+            assert (context / svc["build"]["dockerfile"]).is_file(), name
+        for dep, cond in (svc.get("depends_on") or {}).items():
+            assert dep in services, f"{name} depends on unknown {dep}"
+            assert cond["condition"] in (
+                "service_started",
+                "service_healthy",
+                "service_completed_successfully",
+            )
+            if cond["condition"] == "service_healthy":
+                assert "healthcheck" in services[dep], (
+                    f"{name} waits for {dep}'s health, which has no healthcheck"
+                )
+        for vol in svc.get("volumes") or []:
+            source = re.sub(r"\$\{[A-Z_]+:-([^}]*)\}", r"\1", vol).split(":")[0]  # the default
+            if source.startswith((".", "/")):
+                assert (DOCKER / source).exists(), f"{name}: bind source {source} missing"
+            else:
+                assert source in declared, f"{name}: volume {source} not declared"
+        for port in svc.get("ports") or []:
+            assert re.fullmatch(r"(\d+\.\d+\.\d+\.\d+:)?\d+:\d+", port), f"{name}: port {port}"
+        for key, value in (svc.get("environment") or {}).items():
+            assert isinstance(value, str), f"{name}: {key} must be a string (quote it)"
+        if "healthcheck" in svc:
+            assert svc["healthcheck"]["test"][0] in ("CMD", "CMD-SHELL")
+    for name in ("worker", "worker-gpu"):
+        assert services[name]["stop_signal"] == "SIGINT", "Prefect workers ignore SIGTERM"
+    assert services["worker-gpu"]["build"]["args"]["TORCH"] == "cuda"
+    assert (
+        services["worker-gpu"]["deploy"]["resources"]["reservations"]["devices"][0]["driver"]
+        == "nvidia"
+    )
+    for name in ("prefect-server", "mlflow-server"):
+        assert "postgres" in " ".join(_strings(services[name])), f"{name} must use PostgreSQL"
+
+
+@cache
+def _help(*argv: str) -> str:
+    exe = Path(sys.executable).parent / argv[0]
+    done = subprocess.run(
+        [str(exe), *argv[1:], "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={
+            "PATH": "/usr/bin:/bin",
+            "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+            "MLFLOW_DISABLE_TELEMETRY": "true",
+            "HOME": str(ROOT),
+        },
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+@pytest.mark.parametrize("service", ["prefect-server", "mlflow-server", "worker", "worker-gpu"])
+def test_commands_use_flags_the_installed_clis_have(compose, service):
+    command = compose["services"][service]["command"]
+    sub = 3 if command[0] == "prefect" else 2
+    text = _help(*command[:sub])
+    for flag in (a for a in command[sub:] if a.startswith("--")):
+        assert re.search(rf"(^|\s){re.escape(flag)}\b", text), (
+            f"{service}: `{' '.join(command[:sub])}` has no {flag}"
+        )
+    if service.startswith("worker"):
+        pool = command[command.index("--pool") + 1]
+        assert pool == compose["x-autoseg-env"]["AUTOSEG_POOL"] == "autoseg"
+        assert (ROOT / "deployments" / "prefect.yaml").read_text().count(
+            '"{{ $AUTOSEG_POOL }}"'
+        ) == 2
+
+
+def test_deploy_service_runs_the_deploy_script(compose):
+    assert compose["services"]["deploy"]["command"] == ["python", "deployments/deploy.py"]
+    assert (ROOT / "deployments" / "deploy.py").is_file()
