@@ -13,6 +13,7 @@ campaign (pose noise, a coarse misregistered land cover, a bare-earth DEM withou
 from __future__ import annotations
 
 import io
+from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import cv2
 import numpy as np
 import yaml
 from affine import Affine
+from scipy.ndimage import map_coordinates
 
 from autoseg import classes
 from autoseg.geo.pose import camera_poses
@@ -28,10 +30,16 @@ from autoseg.outputs import write_bytes
 from autoseg.render import LabelRenderer
 from autoseg.synth import flight, rasters, thermal
 from autoseg.synth.world import MATERIAL_TO_DW, Site, World, WorldLayers
-from autoseg.terrain import SemanticTerrain, build_mesh
+from autoseg.terrain import MeshSpec, SemanticTerrain, build_mesh
 
 ALTITUDE_MODES = ("orthometric", "ellipsoid", "above_takeoff")
 EPOCH_S = 1_717_290_000.0  # 2024-06-02 01:00 UTC: a clear evening in Kentucky
+COARSE_RES_M = 5.0  # the whole-extent world grid (10 m land cover from 2 x 2 sub-pixels, 3 m DEM)
+TRUTH_MESH = MeshSpec(n_range=600, n_lateral=480, near_spacing_m=0.5)
+"""Mesh of the 1 m truth render (denser than the pipeline's 250 x 200: canopy edges stay edges);
+its window is cut to the 1 m truth area per campaign."""
+_CACHE_ENTRIES = 4
+_WORLD_CACHE: OrderedDict[tuple, WorldLayers] = OrderedDict()
 
 
 @dataclass(frozen=True)
@@ -148,18 +156,21 @@ def generate_campaign(
 
     # the world: 1 m around the flights, 10/3 m over the whole extent
     fine_t, fine_shape = _grid(centre, half_fine, 1.0, world.origin, 10.0)
-    coarse_t, coarse_shape = _grid(centre, p.extent_m / 2, 10.0 / 3.0, world.origin, 10.0)
-    fine = world.evaluate(fine_t, fine_shape)
-    coarse = world.evaluate(coarse_t, coarse_shape)
+    coarse_t, coarse_shape = _grid(centre, p.extent_m / 2, COARSE_RES_M, world.origin, 10.0)
+    fine = _evaluate(world, p.extent_m, fine_t, fine_shape)
+    coarse = _evaluate(world, p.extent_m, coarse_t, coarse_shape)
     files = _write_rasters(out / "rasters", world, fine, coarse, seed, rng_raster)
 
     # frames: true poses -> truth render; noisy poses -> poses.csv
     camera = flight.camera_model(p.width, p.height)
-    near = SemanticTerrain(thermal.encode(fine.material, fine.thermal_offset), fine_t, fine.dsm, fine_t, str(crs))
-    far = SemanticTerrain(thermal.encode(coarse.material, coarse.thermal_offset), coarse_t, coarse.dsm, coarse_t, str(crs))
-    to_cm6 = classes.lookup_table("dynamic-world", "cm6")[np.append(MATERIAL_TO_DW, 0)]
+    near = _Truth(SemanticTerrain(fine.material, fine_t, fine.dsm, fine_t, str(crs)), fine.thermal_offset)
+    far = _Truth(SemanticTerrain(coarse.material, coarse_t, coarse.dsm, coarse_t, str(crs)),
+                 coarse.thermal_offset)  # fmt: skip
+    # the truth mesh window: the farthest 1 m truth point from any camera (beyond: the far render)
+    reach = 2.0 * np.sqrt(2.0) * half_fine + 10.0
+    near.spec = replace(TRUTH_MESH, forward_m=reach, lateral_m=2 * reach, backward_m=reach)
     lut = np.full(256, 255, np.uint8)
-    lut[: len(MATERIAL_TO_DW)] = to_cm6[: len(MATERIAL_TO_DW)]
+    lut[: len(MATERIAL_TO_DW)] = classes.lookup_table("dynamic-world", "cm6")[MATERIAL_TO_DW]
     sky_cm6 = classes.scheme("cm6").id_of("sky")
     traj_meta = []
     with LabelRenderer(camera) as renderer:
@@ -174,6 +185,41 @@ def generate_campaign(
     path = out / "campaign.yaml"
     write_bytes(path, config.encode())
     return path
+
+
+def _evaluate(world: World, extent_m: float, transform: Affine, shape: tuple[int, int]) -> WorldLayers:
+    """``world.evaluate`` with a small in-process cache (the same seed and grid: the same layers).
+
+    Tests and benchmarks generate the same campaign several times (other altitude modes, time
+    offsets, frame counts); the world evaluation is most of the cost. Entries are read-only.
+    """
+    key = (world.seed, world.site, float(extent_m), tuple(transform)[:6], tuple(shape))
+    if key in _WORLD_CACHE:
+        _WORLD_CACHE.move_to_end(key)
+        return _WORLD_CACHE[key]
+    layers = world.evaluate(transform, shape)
+    for a in (layers.material, layers.dem, layers.dsm, layers.thermal_offset):
+        a.setflags(write=False)
+    _WORLD_CACHE[key] = layers
+    while len(_WORLD_CACHE) > _CACHE_ENTRIES:
+        _WORLD_CACHE.popitem(last=False)
+    return layers
+
+
+@dataclass
+class _Truth:
+    """A truth terrain (material ids + surface heights), its thermal residual and render mesh."""
+
+    terrain: SemanticTerrain
+    residual: np.ndarray
+    spec: MeshSpec = MeshSpec()
+
+    def residual_at(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Bilinear residual (K) at map points (edge values outside)."""
+        t = self.terrain.landcover_transform
+        col = (e - t.c) / t.a - 0.5
+        row = (n - t.f) / t.e - 0.5
+        return map_coordinates(self.residual, [row, col], order=1, mode="nearest", prefilter=False)
 
 
 def _write_rasters(folder: Path, world: World, fine: WorldLayers, coarse: WorldLayers, seed: int,
@@ -200,7 +246,8 @@ def _write_rasters(folder: Path, world: World, fine: WorldLayers, coarse: WorldL
     st4326, _ = rasters.warp(stack, dw_t, crs, 4326, deg, rasters.Resampling.nearest, np.nan)
     put("landcover_dw_10m_probs.tif", st4326, t4326, 4326, np.nan, (*rasters.DW_BANDS, "label"))
     # 3DEP-like bare earth: the truth DEM plus a little smooth error, 3 m in CONUS Albers
-    err = 0.15 * rasters.gaussian_filter(rng.normal(0, 1, coarse.dem.shape), 3.0) * 6.0
+    err = rasters.gaussian_filter(rng.normal(0, 1, coarse.dem.shape), 10.0 / coarse.transform.a)
+    err *= 0.15 / max(float(err.std()), 1e-9)  # 0.15 m RMS, correlated over about 10 m
     dem, dem_t = rasters.warp((coarse.dem + err).astype(np.float32), coarse.transform, crs, 5070, 3.0,
                               rasters.Resampling.cubic, -9999.0)  # fmt: skip
     put("dem_3m.tif", dem[0], dem_t, 5070, -9999.0)
@@ -231,14 +278,15 @@ def _write_trajectory(folder, world, frame_map, camera, plan, leg, p, near, far,
     write_bytes(folder / "poses.csv", buf.getvalue().encode())
     cam = thermal.ThermalCamera((camera.height, camera.width), rng)
     rays = camera.pixel_rays().reshape(-1, 3)
+    grid = camera.normalized_pixel_grid().reshape(-1, 2)
     lines = ["frame,timestamp"]
     for k, pose in enumerate(poses):
-        ids, depth = _render_truth(renderer, camera, pose, near, far)
-        up = (rays @ pose.R_render_cam[2]).reshape(ids.shape)
-        dist = depth / np.maximum(rays[:, 2].reshape(ids.shape), 1e-6)
-        frame = cam.frame(ids, dist, up, float(frame_t[k]))
-        labels = lut[thermal.decode_material(ids)]
-        labels[ids == thermal.SKY] = sky_cm6
+        material, depth, residual = _render_truth(renderer, camera, pose, near, far, grid)
+        up = (rays @ pose.R_render_cam[2]).reshape(material.shape)
+        dist = depth / np.maximum(rays[:, 2].reshape(material.shape), 1e-6)
+        frame = cam.frame(material, residual, dist, up, float(frame_t[k]))
+        labels = lut[material]
+        labels[material == thermal.SKY] = sky_cm6
         stem = f"{k:06d}"
         write_bytes(folder / "frames" / f"{stem}.png", cv2.imencode(".png", frame)[1].tobytes())
         write_bytes(folder / "labels" / f"{stem}.png", cv2.imencode(".png", labels)[1].tobytes())
@@ -259,14 +307,29 @@ def _interp_q(leg: flight.VehicleStates, t: np.ndarray) -> np.ndarray:
     return slerp(leg.q_ned_body[i], leg.q_ned_body[i + 1], frac)
 
 
-def _render_truth(renderer, camera, pose, near, far) -> tuple[np.ndarray, np.ndarray]:
-    """Encoded ids and optical-axis depth: the 1 m truth where it is met, else the 10/3 m one."""
-    a = renderer.render(build_mesh(near, pose, camera), pose)
-    b = renderer.render(build_mesh(far, pose, camera), pose)
+def _render_truth(renderer: LabelRenderer, camera, pose, near: _Truth, far: _Truth,
+                  grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Material ids, optical-axis depth and thermal residual of one frame.
+
+    The 1 m truth where it is met, else the whole-extent one; the residual is sampled at each
+    pixel's surface point (``E = E0 + k d (R (x, y, 1))_E``, as the renderer looks classes up).
+    """
+    a = renderer.render(build_mesh(near.terrain, pose, camera, near.spec), pose)
+    b = renderer.render(build_mesh(far.terrain, pose, camera, far.spec), pose)
     use_far = a.labels >= thermal.SKY
-    ids = np.where(use_far, b.labels, a.labels)
+    material = np.where(use_far, b.labels, a.labels)
     depth = np.where(use_far, b.depth, a.depth)
-    return ids, depth
+    r = pose.R_render_cam
+    d = depth.ravel().astype(np.float64) * pose.scale_factor
+    e = pose.position_map[0] + d * (grid[:, 0] * r[0, 0] + grid[:, 1] * r[0, 1] + r[0, 2])
+    n = pose.position_map[1] + d * (grid[:, 0] * r[1, 0] + grid[:, 1] * r[1, 1] + r[1, 2])
+    surface = material.ravel() < thermal.SKY
+    near_px = surface & ~use_far.ravel()
+    far_px = surface & use_far.ravel()
+    residual = np.zeros(material.size, np.float32)
+    residual[near_px] = near.residual_at(e[near_px], n[near_px])
+    residual[far_px] = far.residual_at(e[far_px], n[far_px])
+    return material, depth, residual.reshape(material.shape)
 
 
 def _campaign_yaml(world, camera, plans, files, seed, preset, p, altitude_mode, time_offset_s) -> str:

@@ -86,6 +86,32 @@ def perlin(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     return np.broadcast_to(n0 + v * (n1 - n0), shape)
 
 
+def _octaves(
+    wavelength: float, octaves: int, persistence: float, min_wavelength: float
+) -> tuple[list[tuple[int, float, float]], float]:
+    """The octaves ``(k, amplitude, frequency)`` kept by :func:`fbm` and its normalisation."""
+    if wavelength <= 0:
+        raise ValueError(f"noise wavelength must be positive, got {wavelength}")
+    kept = []
+    norm = 0.0
+    amp = 1.0
+    freq = 1.0 / wavelength
+    for k in range(octaves):
+        if wavelength / 2**k < min_wavelength:
+            norm += amp * amp * sum(persistence ** (2 * j) for j in range(octaves - k))
+            break
+        kept.append((k, amp, freq))
+        norm += amp * amp
+        amp *= persistence
+        freq *= 2.0
+    return kept, np.sqrt(norm) * _PERLIN_STD
+
+
+def _octave(x: np.ndarray, y: np.ndarray, k: int, freq: float, seed: int) -> np.ndarray:
+    # Offset each octave so that lattice points of different octaves do not coincide.
+    return perlin(x * freq + 17.31 * k, y * freq - 9.77 * k, seed * 131 + k)
+
+
 def fbm(
     x: np.ndarray,
     y: np.ndarray,
@@ -111,22 +137,89 @@ def fbm(
     Returns:
         An array shaped like ``x``, mean about 0, standard deviation about 1.
     """
-    if wavelength <= 0:
-        raise ValueError(f"noise wavelength must be positive, got {wavelength}")
+    kept, norm = _octaves(wavelength, octaves, persistence, min_wavelength)
     total = np.zeros(np.broadcast_shapes(np.shape(x), np.shape(y)), dtype=np.float32)
-    norm = 0.0
-    amp = 1.0
-    freq = 1.0 / wavelength
-    for k in range(octaves):
-        if wavelength / 2**k < min_wavelength:
-            norm += amp * amp * sum(persistence ** (2 * j) for j in range(octaves - k))
-            break
-        # Offset each octave so that lattice points of different octaves do not coincide.
-        total += amp * perlin(x * freq + 17.31 * k, y * freq - 9.77 * k, seed * 131 + k)
-        norm += amp * amp
-        amp *= persistence
-        freq *= 2.0
-    return total / (np.sqrt(norm) * _PERLIN_STD)
+    for k, amp, freq in kept:
+        total += amp * _octave(x, y, k, freq, seed)
+    return total / norm
+
+
+SAMPLES_PER_WAVELENGTH = 16
+""":func:`fbm_grid` evaluates an octave exactly on a sub-grid of at least this many samples per
+lattice spacing and interpolates it bilinearly (relative error below about 2%)."""
+
+
+def _lerp_axis(values: np.ndarray, n: int, step: int, axis: int) -> np.ndarray:
+    """Linear interpolation of sub-grid samples taken every ``step`` points back to ``n`` points."""
+    j = np.arange(n)
+    j0 = j // step
+    frac = ((j - j0 * step) / step).astype(np.float32)
+    a = np.take(values, j0, axis=axis)
+    b = np.take(values, np.minimum(j0 + 1, values.shape[axis] - 1), axis=axis)
+    shape = [1, 1]
+    shape[axis] = n
+    frac = frac.reshape(shape)
+    return a + frac * (b - a)
+
+
+def fbm_grid(
+    x: np.ndarray,
+    y: np.ndarray,
+    wavelength: float,
+    seed: int,
+    octaves: int = 4,
+    persistence: float = 0.5,
+    min_wavelength: float = 0.0,
+) -> np.ndarray:
+    """:func:`fbm` on the grid ``x (W,) x y (H,)`` (uniform steps), fast: ``(H, W)``.
+
+    The same field as :func:`fbm` (same octaves, seeds and normalisation), but the octaves whose
+    lattice spacing spans at least :data:`SAMPLES_PER_WAVELENGTH` grid steps are summed exactly
+    on a sub-grid (every ``s``-th point) and interpolated bilinearly to the grid; only the finer
+    octaves are evaluated at every point. Long-wavelength fields over large grids cost a small
+    fraction of the direct evaluation; values differ from :func:`fbm` by interpolation error
+    only (about 1% of the field's standard deviation).
+
+    Args:
+        x: Uniformly spaced column coordinates in metres, ``(W,)``.
+        y: Uniformly spaced row coordinates in metres, ``(H,)``.
+        wavelength: See :func:`fbm`.
+        seed: See :func:`fbm`.
+        octaves: See :func:`fbm`.
+        persistence: See :func:`fbm`.
+        min_wavelength: See :func:`fbm`.
+
+    Returns:
+        float32 ``(H, W)``.
+    """
+    x = np.asarray(x, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    dx = abs(float(x[1] - x[0])) if len(x) > 1 else np.inf
+    dy = abs(float(y[1] - y[0])) if len(y) > 1 else np.inf
+    kept, norm = _octaves(wavelength, octaves, persistence, min_wavelength)
+    total = np.zeros((len(y), len(x)), dtype=np.float32)
+    groups: dict[tuple[int, int], list[tuple[int, float, float]]] = {}
+    for k, amp, freq in kept:
+        lam = 1.0 / freq
+        sx = max(1, int(lam / (SAMPLES_PER_WAVELENGTH * dx))) if len(x) > 1 else 1
+        sy = max(1, int(lam / (SAMPLES_PER_WAVELENGTH * dy))) if len(y) > 1 else 1
+        # one sub-grid per power-of-two stride keeps the number of interpolations small
+        sx, sy = 1 << (sx.bit_length() - 1), 1 << (sy.bit_length() - 1)
+        groups.setdefault((sx, sy), []).append((k, amp, freq))
+    for (sx, sy), octs in groups.items():
+        mx = -(-(len(x) - 1) // sx) + 1
+        my = -(-(len(y) - 1) // sy) + 1
+        xs = (x[0] + (x[-1] - x[0]) / max(len(x) - 1, 1) * sx * np.arange(mx))[None, :]
+        ys = (y[0] + (y[-1] - y[0]) / max(len(y) - 1, 1) * sy * np.arange(my))[:, None]
+        sub = np.zeros((my, mx), dtype=np.float32)
+        for k, amp, freq in octs:
+            sub += amp * _octave(xs, ys, k, freq, seed)
+        if sy > 1:
+            sub = _lerp_axis(sub, len(y), sy, 0)
+        if sx > 1:
+            sub = _lerp_axis(sub, len(x), sx, 1)
+        total += sub
+    return total / norm
 
 
 def smoothstep(edge0: float | np.ndarray, edge1: float | np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from pyproj import CRS
 from rasterio.warp import Resampling, calculate_default_transform, reproject
 from scipy.ndimage import gaussian_filter
 
-from autoseg.synth.noise import fbm
+from autoseg.synth.noise import fbm_grid
 from autoseg.synth.world import BARE, CROPS, GRASS, WATER, WorldLayers
 
 DW_BANDS = (
@@ -98,10 +98,11 @@ def warp(
 def dynamic_world(
     coarse: WorldLayers, seed: int, misregistration_m: tuple[float, float]
 ) -> tuple[np.ndarray, np.ndarray, Affine]:
-    """A Dynamic-World-like 10 m product from a world rasterised at 10/3 m (UTM).
+    """A Dynamic-World-like 10 m product from a world rasterised at 10/3 m or 5 m (UTM).
 
     Args:
-        coarse: the world on a UTM grid of 10/3 m pixels whose shape is a multiple of 3.
+        coarse: the world on a UTM grid of 10/3 m or 5 m pixels (3 x 3 or 2 x 2 sub-pixels per
+            10 m pixel); rows and columns beyond a multiple of the factor are dropped.
         seed: seed of the confusion fields.
         misregistration_m: ``(dx, dy)`` metres by which the product is shifted (east, north).
 
@@ -110,21 +111,22 @@ def dynamic_world(
         ``(9, rows, cols)`` class probabilities, and the (shifted) UTM transform at 10 m.
     """
     t = coarse.transform
-    if abs(t.a * 3 - 10.0) > 1e-6:
-        raise ValueError(f"dynamic_world needs the world at 10/3 m, got {t.a} m pixels")
+    f = int(round(10.0 / t.a))
+    if f not in (2, 3) or abs(t.a * f - 10.0) > 1e-6:
+        raise ValueError(f"dynamic_world needs the world at 10/3 m or 5 m, got {t.a} m pixels")
     dw = coarse.dw
-    rows, cols = dw.shape[0] // 3, dw.shape[1] // 3
-    dw = dw[: rows * 3, : cols * 3]
+    rows, cols = dw.shape[0] // f, dw.shape[1] // f
+    dw = dw[: rows * f, : cols * f]
     frac = np.zeros((9, rows, cols), np.float32)
     for k in range(9):
-        frac[k] = (dw == k).reshape(rows, 3, cols, 3).mean(axis=(1, 3))
-    smooth = np.stack([gaussian_filter(f, 0.8) for f in frac])
-    xs = (t.c + 10.0 * (np.arange(cols) + 0.5))[None, :]
-    ys = (t.f - 10.0 * (np.arange(rows) + 0.5))[:, None]
+        frac[k] = (dw == k).reshape(rows, f, cols, f).mean(axis=(1, 3))
+    smooth = np.stack([gaussian_filter(band, 0.8) for band in frac])
+    xs = t.c + 10.0 * (np.arange(cols) + 0.5)
+    ys = t.f - 10.0 * (np.arange(rows) + 0.5)
     logits = np.log(0.75 * frac + 0.25 * smooth + 0.03)
     confusion = {2: 0.9, 4: 0.9, 5: 0.9, 1: 0.35, 3: 0.3, 6: 0.25, 7: 0.45}
     for k, amp in confusion.items():
-        logits[k] += amp * fbm(xs, ys, 300.0, seed * 17 + k, octaves=3)
+        logits[k] += amp * fbm_grid(xs, ys, 300.0, seed * 17 + k, octaves=3)
     logits[3] -= 0.8  # flooded vegetation is rarely called
     logits[8] = -12.0  # no snow
     rng = np.random.default_rng(np.random.SeedSequence([seed, 9101]))
@@ -163,16 +165,17 @@ def naip(fine: WorldLayers, seed: int) -> np.ndarray:
     """NAIP-like uint8 ``(4, rows, cols)`` R, G, B, NIR imagery of a world grid (1 m)."""
     t = fine.transform
     rows, cols = fine.material.shape
-    xs = (t.c + t.a * (np.arange(cols) + 0.5))[None, :]
-    ys = (t.f + t.e * (np.arange(rows) + 0.5))[:, None]
+    xs = t.c + t.a * (np.arange(cols) + 0.5)
+    ys = t.f + t.e * (np.arange(rows) + 0.5)
     mat = fine.material
-    tex = fbm(xs, ys, 12.0, seed * 23 + 1, octaves=3) + 0.5 * fbm(xs, ys, 90.0, seed * 23 + 2, 2)
-    shade = np.clip(fine.thermal_offset / 4.0, -1, 1)  # canopy shadows share the thermal shade
+    tex = fbm_grid(xs, ys, 12.0, seed * 23 + 1, octaves=3)
+    tex += 0.5 * fbm_grid(xs, ys, 90.0, seed * 23 + 2, 2)
+    shade = np.clip(fine.thermal_offset / 2.5, -1, 1)  # canopy shadows share the thermal shade
     out = _NAIP_MEAN[mat].transpose(2, 0, 1) + _NAIP_TEXTURE[mat][None] * tex[None]
     out += 10.0 * shade[None] * (mat != WATER)[None]
     # crops and bare fields: per-field brightness so parcels differ
     fields = np.isin(mat, (CROPS, BARE, GRASS))
-    out[:, fields] += 8.0 * fbm(xs, ys, 160.0, seed * 23 + 3, 2)[fields][None]
+    out[:, fields] += 8.0 * fbm_grid(xs, ys, 160.0, seed * 23 + 3, 2)[fields][None]
     return np.clip(out, 0, 255).astype(np.uint8)
 
 

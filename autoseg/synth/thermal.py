@@ -1,12 +1,13 @@
 """Synthetic 16-bit thermal frames from a rendered frame of the truth world.
 
-The truth is rendered with *encoded* ids, ``material * 16 + level``, where ``level`` quantises the
-world-tied temperature residual (texture, roof offsets, shade, moisture) to 16 steps: the
-project's renderer looks ids up at full raster resolution at each pixel's surface point, so the
-texture stays put on the ground from frame to frame. This module decodes the ids to temperatures,
-adds sky (colder upwards), atmospheric path (towards air temperature with distance), then the
-camera: optical blur, vignetting, a per-trajectory column pattern, temporal noise and a slow gain
-and offset drift, to counts (about 55 counts per kelvin around 8000).
+The truth is rendered with the *material* ids as the land cover, and each pixel's world-tied
+temperature residual (texture, roof offsets, shade, moisture; float kelvin, see
+:meth:`~autoseg.synth.world.World.evaluate`) is sampled bilinearly at the pixel's surface point
+(from the rendered depth), so the texture stays put on the ground from frame to frame and has no
+quantisation steps. This module turns materials and residuals into temperatures, adds sky (colder
+upwards), atmospheric path (towards air temperature with distance), then the camera: optical
+blur, vignetting, a per-trajectory column pattern, temporal noise and a slow gain and offset
+drift, to counts (about 55 counts per kelvin around 8000).
 """
 
 from __future__ import annotations
@@ -14,31 +15,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from autoseg.synth.world import MEAN_TEMPERATURE_C, NUM_MATERIALS
+from autoseg.synth.world import MEAN_TEMPERATURE_C
 
-LEVELS = 16
-RESIDUAL_MAX_K = 3.9
-_STEP_K = 2 * RESIDUAL_MAX_K / (LEVELS - 1)
 SKY, UNKNOWN = 254, 255
 AIR_C = 12.0
 SKY_HORIZON_C = -8.0
 SKY_ZENITH_C = -45.0
 COUNTS_PER_K = 55.0
 COUNTS_AT_10C = 8000.0
-
-if NUM_MATERIALS * LEVELS > SKY:
-    raise RuntimeError("too many materials to encode with 16 thermal levels below the sky code")
-
-
-def encode(material: np.ndarray, residual_k: np.ndarray) -> np.ndarray:
-    """Encoded render ids ``material * 16 + level`` (uint8) of materials and residuals (K)."""
-    level = np.clip(np.rint((residual_k + RESIDUAL_MAX_K) / _STEP_K), 0, LEVELS - 1)
-    return (material.astype(np.uint16) * LEVELS + level.astype(np.uint16)).astype(np.uint8)
-
-
-def decode_material(ids: np.ndarray) -> np.ndarray:
-    """Material ids of encoded render ids; sky (254) and unknown (255) pass through."""
-    return np.where(ids >= SKY, ids, ids // LEVELS).astype(np.uint8)
 
 
 class ThermalCamera:
@@ -60,27 +44,29 @@ class ThermalCamera:
         self.vignette = (-140.0 * r2).astype(np.float32)
         self.drift_phase = rng.uniform(0, 2 * np.pi, 2)
 
-    def frame(self, ids: np.ndarray, depth_m: np.ndarray, ray_up: np.ndarray, t: float) -> np.ndarray:
+    def frame(
+        self, material: np.ndarray, residual_k: np.ndarray, depth_m: np.ndarray, ray_up: np.ndarray,
+        t: float,
+    ) -> np.ndarray:  # fmt: skip
         """One uint16 frame.
 
         Args:
-            ids: encoded render ids ``(H, W)`` (254 sky, 255 unknown).
+            material: rendered material ids ``(H, W)`` (254 sky, 255 unknown).
+            residual_k: temperature residual at each pixel's surface point, kelvin.
             depth_m: distance along each pixel's ray to the surface, metres (0 = none).
             ray_up: the up component of each pixel's unit ray (sine of its elevation).
             t: seconds since the start of the trajectory (drives the gain drift).
         """
-        ids = np.asarray(ids)
-        surface = ids < SKY
-        material = np.where(surface, ids // LEVELS, 0)
-        level = np.where(surface, ids % LEVELS, 0)
-        temp = MEAN_TEMPERATURE_C[material] + (level * _STEP_K - RESIDUAL_MAX_K)
+        material = np.asarray(material)
+        surface = material < SKY
+        temp = MEAN_TEMPERATURE_C[np.where(surface, material, 0)] + np.where(surface, residual_k, 0.0)
         tau = np.exp(-np.maximum(depth_m, 0.0) / 2500.0)
         temp = AIR_C + (temp - AIR_C) * tau
         elev = np.clip(ray_up, 0.0, 1.0)
         sky_t = SKY_HORIZON_C + (SKY_ZENITH_C - SKY_HORIZON_C) * np.sqrt(elev)
         # below the horizon with no surface (unknown): haze at air temperature
-        temp = np.where(ids == SKY, sky_t, np.where(ids == UNKNOWN, AIR_C - 3.0, temp)).astype(np.float32)
-        temp = cv2.GaussianBlur(temp, (0, 0), 0.9 * max(self.scale, 0.4))
+        temp = np.where(material == SKY, sky_t, np.where(material == UNKNOWN, AIR_C - 3.0, temp))
+        temp = cv2.GaussianBlur(temp.astype(np.float32), (0, 0), 0.9 * max(self.scale, 0.4))
         gain = 1.0 + 0.03 * np.sin(2 * np.pi * t / 120.0 + self.drift_phase[0])
         offset = 35.0 * np.sin(2 * np.pi * t / 90.0 + self.drift_phase[1]) + 0.8 * t
         counts = COUNTS_AT_10C + gain * COUNTS_PER_K * (temp - 10.0) + offset

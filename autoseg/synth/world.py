@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 import rasterio.features
 import shapely
@@ -22,7 +23,7 @@ from affine import Affine
 from pyproj import CRS, Transformer
 from shapely.geometry import LineString, Polygon
 
-from autoseg.synth.noise import fbm, hash_unit, smoothstep
+from autoseg.synth.noise import fbm, fbm_grid, hash_unit, smoothstep
 
 # --- materials -------------------------------------------------------------------------------
 WATER, TREES, GRASS, WETLAND, CROPS, SHRUB, ROAD, BARE, ROOF, CONCRETE, GRAVEL = range(11)
@@ -34,6 +35,17 @@ NUM_MATERIALS = len(MATERIAL_NAMES)
 # material -> Dynamic World id (0 water, 1 trees, 2 grass, 3 flooded_vegetation, 4 crops,
 # 5 shrub_and_scrub, 6 built, 7 bare, 8 snow_and_ice)
 MATERIAL_TO_DW = np.array([0, 1, 2, 3, 4, 5, 6, 7, 6, 6, 7], dtype=np.uint8)
+
+
+def _noise(
+    x: np.ndarray, y: np.ndarray, wavelength: float, seed: int, octaves: int = 4,
+    min_wavelength: float = 0.0,
+) -> np.ndarray:
+    """:func:`~autoseg.synth.noise.fbm` at points, or its fast grid form on ``(1, W) x (H, 1)``."""
+    x, y = np.asarray(x), np.asarray(y)
+    if x.ndim == 2 and y.ndim == 2 and x.shape[0] == 1 and y.shape[1] == 1 and min(x.size, y.size) > 1:
+        return fbm_grid(x[0], y[:, 0], wavelength, seed, octaves, min_wavelength=min_wavelength)
+    return fbm(x, y, wavelength, seed, octaves=octaves, min_wavelength=min_wavelength)
 
 
 @dataclass(frozen=True)
@@ -249,7 +261,7 @@ class World:
     def _bank(self, x: np.ndarray, y: np.ndarray, mw: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """``(s, distance beyond the bank)``: negative in the river, positive on land."""
         s, d = self.river_coords(x, y)
-        half = self.river_width / 2 + 6.0 * fbm(x, y, 90.0, self.seed + 11, octaves=3, min_wavelength=mw)
+        half = self.river_width / 2 + 6.0 * _noise(x, y, 90.0, self.seed + 11, octaves=3, min_wavelength=mw)
         return s, np.abs(d) - half
 
     def is_water(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -267,11 +279,11 @@ class World:
 
     def _ground(self, x: np.ndarray, y: np.ndarray, s: np.ndarray, dist: np.ndarray, mw: float = 0.0) -> np.ndarray:
         level = self.site.river_level_m - 2e-4 * s
-        fp = self.floodplain * (1 + 0.25 * fbm(x, y, 2000.0, self.seed + 3, octaves=2, min_wavelength=mw))
+        fp = self.floodplain * (1 + 0.25 * _noise(x, y, 2000.0, self.seed + 3, octaves=2, min_wavelength=mw))
         bluff = smoothstep(fp, fp + 450.0, dist)
-        hills = 18.0 * fbm(x, y, 1400.0, self.seed + 5, octaves=5, min_wavelength=mw)
+        hills = 18.0 * _noise(x, y, 1400.0, self.seed + 5, octaves=5, min_wavelength=mw)
         z = level + 2.2 * smoothstep(0.0, 25.0, dist) + self.bluff_height * bluff
-        z = z + hills * (0.12 + 0.88 * bluff) + 0.6 * fbm(x, y, 60.0, self.seed + 6, octaves=2, min_wavelength=mw)
+        z = z + hills * (0.12 + 0.88 * bluff) + 0.6 * _noise(x, y, 60.0, self.seed + 6, octaves=2, min_wavelength=mw)
         return np.where(dist < 0, level, z)
 
     # --- rasterisation -----------------------------------------------------------------------
@@ -291,18 +303,19 @@ class World:
         rows, cols = shape
         e0, n0 = self.origin
         vec = self._rasterise_vectors(transform, shape)
-        out = {k: np.empty(shape, np.float32) for k in ("dem", "dsm", "toff")}
+        out = {k: np.empty(shape, np.float32) for k in ("dem", "height", "toff")}
         material = np.empty(shape, np.uint8)
         xs = (transform.c + transform.a * (np.arange(cols) + 0.5) - e0)[None, :]
         for r0 in range(0, rows, block_rows):
             r1 = min(rows, r0 + block_rows)
             ys = (transform.f + transform.e * (np.arange(r0, r1) + 0.5) - n0)[:, None]
             sl = slice(r0, r1)
-            m, dem, dsm, toff = self._evaluate_block(
+            m, dem, height, toff = self._evaluate_block(
                 xs, ys, vec["road"][sl], vec["building"][sl], vec["lot"][sl], transform.a
             )
-            material[sl], out["dem"][sl], out["dsm"][sl], out["toff"][sl] = m, dem, dsm, toff
-        return WorldLayers(material, out["dem"], out["dsm"], out["toff"], transform, self.site.crs)
+            material[sl], out["dem"][sl], out["height"][sl], out["toff"][sl] = m, dem, height, toff
+        dsm = out["dem"] + out["height"] * crown_profile(material == TREES, transform.a)
+        return WorldLayers(material, out["dem"], dsm, out["toff"], transform, self.site.crs)
 
     def _rasterise_vectors(self, transform: Affine, shape: tuple[int, int]) -> dict[str, np.ndarray]:
         e0, n0 = self.origin
@@ -359,7 +372,7 @@ class World:
         material[hedgerow] = TREES
 
         # woods: noise patches, favoured on the bluffs; scrub at their margins
-        forest = fbm(xs, ys, 420.0, seed + 31, octaves=5, min_wavelength=mw) + 2.2 * bluff
+        forest = _noise(xs, ys, 420.0, seed + 31, octaves=5, min_wavelength=mw) + 2.2 * bluff
         material[forest > 1.0] = SHRUB
         material[forest > 1.25] = TREES
         # town: lawns with yard trees
@@ -369,12 +382,12 @@ class World:
             dsigned - self.river_width / 2 <= t1 + 60
         )
         material[in_town] = GRASS
-        yard = fbm(xs, ys, 22.0, seed + 41, octaves=2, min_wavelength=mw)
+        yard = _noise(xs, ys, 22.0, seed + 41, octaves=2, min_wavelength=mw)
         material[in_town & (yard > 1.3)] = TREES
         # riparian strip, wetland and gravel bars along the banks
-        strip = 14.0 + 16.0 * fbm(xs, ys, 150.0, seed + 51, octaves=3, min_wavelength=mw)
+        strip = 14.0 + 16.0 * _noise(xs, ys, 150.0, seed + 51, octaves=3, min_wavelength=mw)
         material[(dist >= 0) & (dist < strip)] = TREES
-        bank_noise = fbm(xs, ys, 70.0, seed + 52, octaves=3, min_wavelength=mw)
+        bank_noise = _noise(xs, ys, 70.0, seed + 52, octaves=3, min_wavelength=mw)
         material[(dist >= 0) & (dist < 7) & (bank_noise > 1.0)] = WETLAND
         material[(dist >= -4) & (dist < 9) & (bank_noise < -1.2)] = GRAVEL
         # built: parking lots, roads (gravel driveways), buildings; then water over all
@@ -385,8 +398,10 @@ class World:
         material[water] = WATER
         self._paint_ponds(xs, ys, material, dem)
 
-        # heights above ground: canopy, scrub, roofs
-        canopy = 16.0 + 5.0 * fbm(xs, ys, 35.0, seed + 61, octaves=3, min_wavelength=mw)
+        # heights above ground: canopy (crowns of a few metres on a smooth stand height), scrub,
+        # crops, roofs; the crown profile at stand edges is applied on the whole grid (evaluate)
+        canopy = 16.0 + 5.0 * _noise(xs, ys, 35.0, seed + 61, octaves=3, min_wavelength=mw)
+        canopy = canopy + 1.2 * _noise(xs, ys, 7.0, seed + 62, octaves=2, min_wavelength=mw)
         height = np.zeros_like(dem)
         height = np.where(material == TREES, np.clip(canopy, 6.0, 28.0), height)
         height = np.where(material == SHRUB, 2.0, height)
@@ -394,12 +409,11 @@ class World:
         if self.buildings:
             bh = np.array([0.0] + [b.height for b in self.buildings])
             height = np.where(material == ROOF, bh[building], height)
-        dsm = dem + height
 
         # world-tied thermal residual (K): texture, per-building roof offsets, cool shade east of
         # woods (not following class boundaries), soil moisture patches
         toff = self._thermal_offset(xs, ys, material, building, res, mw)
-        return material, dem.astype(np.float32), dsm.astype(np.float32), toff.astype(np.float32)
+        return material, dem.astype(np.float32), height.astype(np.float32), toff.astype(np.float32)
 
     def _paint_ponds(self, xs: np.ndarray, ys: np.ndarray, material: np.ndarray, dem: np.ndarray) -> None:
         """Paint ponds (water, flat surface 0.5 m below the rim) into a block, in place."""
@@ -416,14 +430,24 @@ class World:
             dem[win][inside] = np.minimum(dem[win][inside], rim)
 
     def _thermal_offset(self, xs, ys, material, building, res, mw) -> np.ndarray:
+        """Temperature residual (K) around each material's mean: class means dominate.
+
+        Texture of about :data:`TEXTURE_K` per material (a crown-scale and a patch-scale field);
+        soil moisture patches (0.8 K, 120 m) and evening shade (down to -1.6 K within 12 m east
+        of trees) that cross class boundaries; per-roof offsets of up to 2 K; water nearly
+        uniform (a slow 0.25 K gradient, 0.05 K ripples).
+        """
         seed = self.seed
-        fine = fbm(xs, ys, 6.0, seed + 71, octaves=3, min_wavelength=mw)
-        mid = fbm(xs, ys, 40.0, seed + 72, octaves=3, min_wavelength=mw)
-        sigma = TEXTURE_K[material]
-        toff = sigma * (0.6 * fine + 0.8 * mid)
-        toff += 1.4 * fbm(xs, ys, 120.0, seed + 73, octaves=2, min_wavelength=mw) * (material != WATER)  # moisture
+        fine = _noise(xs, ys, 6.0, seed + 71, octaves=3, min_wavelength=mw)
+        mid = _noise(xs, ys, 40.0, seed + 72, octaves=3, min_wavelength=mw)
+        water = material == WATER
+        toff = TEXTURE_K[material] * (0.6 * fine + 0.8 * mid)
+        moisture = 0.8 * _noise(xs, ys, 120.0, seed + 73, octaves=2, min_wavelength=mw)
+        slow = 0.25 * _noise(xs, ys, 600.0, seed + 75, octaves=2, min_wavelength=mw)
+        toff += np.where(water, slow, moisture)
         if self.buildings:
-            roof = np.concatenate([[0.0], 5.0 * (hash_unit(np.arange(len(self.buildings)), 0, seed + 74) - 0.5)])
+            unit = hash_unit(np.arange(len(self.buildings)), 0, seed + 74)
+            roof = np.concatenate([[0.0], 4.0 * (unit - 0.5)])
             toff += np.where(material == ROOF, roof[building], 0.0)
         # shade: open ground within ~12 m downwind (east) of trees is cooler (evening shadow)
         trees = (material == TREES).astype(np.float32)
@@ -432,10 +456,35 @@ class World:
             k = int(round(metres / res))
             if 0 < k < trees.shape[1]:
                 shade[:, k:] = np.maximum(shade[:, k:], trees[:, :-k] * (1 - metres / 16))
-        toff -= 2.2 * shade * (material != TREES) * (material != WATER)
-        return np.clip(toff, -3.9, 3.9)
+        toff -= 1.6 * shade * (material != TREES) * ~water
+        return toff
 
 
-# Texture amplitude (K) per material and mean temperature (deg C, a clear evening after sunset).
-TEXTURE_K = np.array([0.25, 1.3, 0.7, 0.8, 0.8, 1.0, 0.5, 0.9, 0.6, 0.5, 0.7])
-MEAN_TEMPERATURE_C = np.array([17.5, 13.0, 8.5, 12.0, 10.0, 11.5, 19.5, 12.5, 6.0, 16.0, 14.0])
+def crown_profile(trees: np.ndarray, res: float, radius_m: float = 6.0) -> np.ndarray:
+    """Fraction of the stand height reached at each tree pixel: rounded crowns at stand edges.
+
+    A tree pixel at distance ``d`` from the nearest non-tree pixel centre gets
+    ``0.2 + 0.8 * sqrt(1 - (1 - t)^2)`` with ``t = (d - res / 2) / radius_m`` (clipped to 0..1): a
+    quarter ellipse from 20% of the height at the edge to the full height ``radius_m`` inside,
+    instead of a vertical wall (which a render mesh coarser than the raster samples as spikes).
+    Non-tree pixels get 1.
+
+    Args:
+        trees: boolean tree mask ``(rows, cols)``.
+        res: pixel size, metres.
+        radius_m: horizontal distance over which the crown rises to the stand height.
+    """
+    if not trees.any():
+        return np.ones(trees.shape, np.float32)
+    d = cv2.distanceTransform(trees.astype(np.uint8), cv2.DIST_L2, 5) * np.float32(res)
+    t = np.clip((d - 0.5 * res) / radius_m, 0.0, 1.0)
+    profile = 0.2 + 0.8 * np.sqrt(1.0 - (1.0 - t) ** 2)
+    return np.where(trees, profile, 1.0).astype(np.float32)
+
+
+# Texture amplitude (K) per material and mean temperature (deg C) on a clear evening just after
+# sunset: water and paved surfaces keep the day's heat, grass cools fastest, canopies stay near
+# air temperature (warmer than grass), roofs cool radiatively (cold). Class contrast (several K)
+# dominates the texture (a few tenths of a K), as in aerial LWIR surveys.
+TEXTURE_K = np.array([0.05, 0.7, 0.45, 0.6, 0.5, 0.6, 0.3, 0.6, 0.25, 0.3, 0.4])
+MEAN_TEMPERATURE_C = np.array([18.0, 14.0, 8.0, 11.0, 10.5, 12.0, 21.0, 15.5, 5.0, 17.5, 16.0])
