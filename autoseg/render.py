@@ -36,6 +36,21 @@ from autoseg.terrain import NODATA_CLASS, TerrainMesh  # noqa: E402
 SKY = 254
 UNKNOWN = 255
 
+
+def _load_triton_first() -> None:
+    """Import triton (PyTorch's compiler) before Mesa creates a GL context, if it is installed.
+
+    Mesa's software rasteriser (llvmpipe, under both EGL and OSMesa) loads Debian's LLVM when the
+    first context is made; triton, which ``torch._dynamo`` imports when torchvision is first
+    imported, brings its own LLVM, and loading it second kills the process (SIGSEGV). Loading it
+    first is safe in both orders of later imports, and costs about 0.5 s once per process, only
+    where torch is installed (SAM). Seen with torch 2.14.1 / Mesa 22.3 on Debian 12.
+    """
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
+
 # OpenCV camera (x right, y down, z forward) -> OpenGL camera (x right, y up, z backward)
 _CV_TO_GL = np.diag([1.0, -1.0, -1.0])
 
@@ -77,6 +92,7 @@ class LabelRenderer:
     def __init__(self, camera: CameraModel, *, znear: float = 0.5, zfar: float = 20_000.0) -> None:
         if not (0 < znear < zfar):
             raise ValueError(f"need 0 < znear < zfar, got znear={znear}, zfar={zfar}")
+        _load_triton_first()
         import pyrender  # imported here so that the platform variable above is in force
 
         self._pyrender = pyrender
