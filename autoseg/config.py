@@ -191,12 +191,72 @@ class TerrainConfig(_Strict):
     near_spacing_m: float | None = Field(default=None, gt=0)
 
 
-class RefinementConfig(BaseModel):
-    """Optional land cover refinement before projection (``method: crf``, see docs/crf.md)."""
+class RefinementConfig(_Strict):
+    """Optional land cover refinement before projection (``method: crf``; see docs/crf.md).
 
-    model_config = ConfigDict(extra="allow", frozen=True)
+    With ``method: crf`` the land cover is sharpened by a dense CRF on high-resolution imagery
+    (:func:`autoseg.crf.tiles.refine_raster`) and the refined raster becomes a fine detail layer of
+    the terrain over the imagery's footprint; the base land cover still covers the far field.
+
+    Attributes:
+        method: ``none`` (default) or ``crf``.
+        imagery: conditioning imagery (a local GeoTIFF/COG, relative to the campaign) overriding
+            ``sources.imagery``; one of the two is required for ``crf``.
+        preset: CRF preset name (``rgbnir``, ``rgb``, ``rgb-wce``) or path of a preset ``.yaml``
+            (as written by ``flows/crf_tuning.py``); default ``rgbnir`` for 4 bands, ``rgb`` for 3.
+        bands: 1-based imagery band indexes, in the preset's band order (NAIP: R, G, B, NIR).
+        confidence: probability given to the stated class of a label-only land cover.
+        tile: core tile side of the Dask-tiled refinement, pixels (a multiple of 16).
+        halo: tile halo in pixels (default: the preset's largest positional bandwidth).
+        image_scale: factor applied to imagery values (presets assume 8-bit digital numbers; e.g.
+            255 for reflectance in 0-1).
+        scheduler: address of an existing Dask scheduler (``tcp://host:8786``); default: a local
+            cluster.
+    """
 
     method: Literal["none", "crf"] = "none"
+    imagery: str | None = None
+    preset: str | None = None
+    bands: tuple[int, ...] = (1, 2, 3, 4)
+    confidence: float = Field(default=0.8, gt=0.0, lt=1.0)
+    tile: int = Field(default=1024, ge=16)
+    halo: int | None = Field(default=None, ge=0)
+    image_scale: float = Field(default=1.0, gt=0.0)
+    scheduler: str | None = None
+
+    @field_validator("bands")
+    @classmethod
+    def _bands_positive(cls, value: tuple[int, ...]) -> tuple[int, ...]:
+        if not value or any(b < 1 for b in value):
+            raise ValueError(f"bands {list(value)} must be 1-based imagery band indexes (>= 1)")
+        return value
+
+    @field_validator("tile")
+    @classmethod
+    def _tile_multiple(cls, value: int) -> int:
+        if value % 16:
+            raise ValueError(f"tile {value} must be a multiple of 16 (COG block alignment)")
+        return value
+
+    @model_validator(mode="after")
+    def _preset_or_default(self) -> RefinementConfig:
+        if self.method == "crf" and self.preset is None:
+            defaults = {4: "rgbnir", 3: "rgb"}
+            if len(self.bands) not in defaults:
+                raise ValueError(
+                    f"no default CRF preset for {len(self.bands)} imagery bands; give `preset:` "
+                    "(a name or the path of a tuned preset .yaml)"
+                )
+            object.__setattr__(self, "preset", defaults[len(self.bands)])
+        if self.preset is not None and not self.preset.endswith((".yaml", ".yml")):
+            from autoseg.crf.dense import preset_names
+
+            if self.preset not in preset_names():
+                raise ValueError(
+                    f"unknown CRF preset {self.preset!r}; give one of {preset_names()} or the "
+                    "path of a preset .yaml file (relative to the campaign)"
+                )
+        return self
 
 
 class CampaignConfig(_Strict):
@@ -288,3 +348,30 @@ def load_config(path: str | Path) -> CampaignConfig:
             "(see docs/campaign-format.md, or generate one with `autoseg synth`)"
         )
     return parse_config(path.read_text(), source=str(path))
+
+
+def with_source_overrides(config: CampaignConfig, overrides: dict[str, Any] | None) -> CampaignConfig:
+    """``config`` with ``sources`` layers replaced or amended by ``overrides`` (validated).
+
+    ``overrides`` maps a layer (``landcover``, ``elevation``, ``imagery``) to a mapping; a mapping
+    with a ``provider`` replaces the layer, one without amends it (e.g. ``{"landcover":
+    {"resolution_m": 5}}``). Used by the flow's ``sources`` parameter (UI / API runs).
+    """
+    if not overrides:
+        return config
+    current = config.sources.model_dump(exclude_none=True)
+    for layer, value in overrides.items():
+        if layer not in ("landcover", "elevation", "imagery"):
+            raise CampaignError(f"sources override: unknown layer {layer!r}; use landcover, elevation or imagery")
+        if not isinstance(value, dict):
+            raise CampaignError(f"sources override {layer}: give a mapping such as {{provider: local, path: ...}}")
+        current[layer] = dict(value) if "provider" in value else {**current.get(layer, {}), **value}
+    data = config.model_dump(exclude_none=True)
+    data["sources"] = current
+    try:
+        return CampaignConfig.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg'].removeprefix('Value error, ')}" for e in exc.errors()
+        )
+        raise CampaignError(f"sources override is invalid: {problems}") from None

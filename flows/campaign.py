@@ -21,6 +21,7 @@ from prefect.artifacts import create_markdown_artifact
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from autoseg.campaign import campaign_root, manifest_hash
+from autoseg.config import with_source_overrides
 from autoseg.layout import OutputLayout
 from autoseg.outputs import write_json
 from autoseg.pipeline import LabelSettings
@@ -70,6 +71,7 @@ def campaign_flow(
     experiment: str | None = None,
     track: bool = True,
     refiner_options: dict | None = None,
+    sources: dict | None = None,
 ) -> dict:
     """Label a field campaign's thermal frames and evaluate them against ground truth.
 
@@ -85,16 +87,19 @@ def campaign_flow(
         track: log to MLflow.
         refiner_options: keyword options of the refiner (e.g. ``{"n_segments": 200}`` for slic,
             ``{"checkpoint": "/models/sam_vit_h_4b8939.pth"}`` for sam).
+        sources: overrides of campaign.yaml's ``sources`` per layer, e.g. ``{"landcover":
+            {"provider": "planetary-computer", "collection": "io-lulc-annual-v02"}}``.
     """
     logger = get_run_logger()
     campaign_dir = str(campaign_root(campaign))
     out_dir = Path(out).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     camp = runtime.campaign(campaign_dir, trajectories)
+    config = with_source_overrides(camp.config, sources)  # validated before any work
     ids = [t.id for t in camp.trajectories]
     logger.info("campaign %s: %d trajectories, %d frames", camp.config.name, len(ids), camp.frame_count)
 
-    terrain_dir = prepare_terrain_task(campaign_dir)
+    terrain_dir = prepare_terrain_task(campaign_dir, sources)
     options = dict(refiner_options or {})
     if refiner == "sam":  # SAM's masks are cached apart from the vote (see docs/sam.md)
         options.setdefault("cache_dir", str(runtime.cache_dir() / "sam-masks"))
@@ -105,7 +110,7 @@ def campaign_flow(
     experiment = experiment or camp.config.name
     parent = None
     if track:
-        params = tracking.flatten(camp.config.model_dump(mode="json", exclude={"synth"}))
+        params = tracking.flatten(config.model_dump(mode="json", exclude={"synth"}))
         params.update({"run.refiner": refiner, "run.class_set": class_set, "run.campaign": campaign_dir,
                        "run.out": str(out_dir), "run.terrain": terrain_dir})
         parent = tracking.start_run(experiment, f"{camp.config.name}-{refiner}-{class_set}",
@@ -140,7 +145,7 @@ def campaign_flow(
     run_record = {"campaign": campaign_dir, "out": str(out_dir), "settings": settings_dict,
                   "terrain": terrain_dir, "fingerprint": fingerprint, "mlflow_run_id": parent,
                   "mlflow_tracking_uri": tracking.tracking_uri() if track else None,
-                  "config": json.loads(camp.config.model_dump_json())}
+                  "config": json.loads(config.model_dump_json())}
     write_json(layout.run_record, run_record)
     write_json(layout.metrics, result)
     if parent:
@@ -151,8 +156,9 @@ def campaign_flow(
         tracking.log_metrics(parent, metrics)
         files = [layout.metrics, layout.run_record, layout.legend, layout.confusion_plot("projected"),
                  layout.confusion_plot("refined")]
-        files += [layout.samples(t) for t in ids]
         tracking.log_artifacts(parent, files)
+        for t in ids:  # one folder per trajectory, so the strips do not overwrite each other
+            tracking.log_artifacts(parent, [layout.samples(t), layout.per_frame_plot(t)], artifact_path=t)
         tracking.end_run(parent, "FINISHED")
     create_markdown_artifact(markdown=markdown_table(result, summaries, link), key="autoseg-miou",
                              description=f"autoseg mIoU for {camp.config.name}")

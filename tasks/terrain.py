@@ -2,22 +2,28 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 
+from autoseg.config import with_source_overrides
 from autoseg.site import area_of_interest, prepare_terrain
 from tasks import runtime
 
 
 @task(name="prepare-terrain", cache_policy=NO_CACHE, retries=2, retry_delay_seconds=[5, 30])
-def prepare_terrain_task(campaign_dir: str) -> str:
+def prepare_terrain_task(campaign_dir: str, sources: dict | None = None) -> str:
     """Prepare (or reuse) the terrain of a campaign; returns the folder holding it.
 
     The folder is keyed by the sources and grids (see :func:`autoseg.site.terrain_key`), so a
     rerun or a second campaign over the same area with the same sources reads nothing.
+    ``sources`` overrides layers of campaign.yaml (see :func:`autoseg.config.with_source_overrides`).
     """
     logger = get_run_logger()
     camp = runtime.campaign(campaign_dir)
+    if sources:
+        camp = dataclasses.replace(camp, config=with_source_overrides(camp.config, sources))
     site = area_of_interest(camp)
     folder = prepare_terrain(camp, runtime.cache_dir(), site=site)
     _, meta = runtime.terrain(str(folder))

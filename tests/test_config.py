@@ -108,3 +108,19 @@ def test_truth_cannot_be_evaluated_finer_than_it_is():
 def test_load_config_missing_file(tmp_path):
     with pytest.raises(CampaignError, match="does not exist"):
         load_config(tmp_path)
+
+
+def test_source_overrides_replace_or_amend_layers():
+    from autoseg.config import with_source_overrides
+
+    cfg = parse_config(GOOD)
+    assert with_source_overrides(cfg, None) is cfg
+    new = with_source_overrides(cfg, {"landcover": {"provider": "planetary-computer", "collection": "io-lulc-annual-v02"},
+                                      "elevation": {"resolution_m": 5}})
+    assert new.sources.landcover.provider == "planetary-computer" and new.sources.landcover.scheme is None
+    assert new.sources.elevation.path == "rasters/dem.tif" and new.sources.elevation.resolution_m == 5
+    assert cfg.sources.landcover.provider == "local"  # the original is untouched
+    with pytest.raises(CampaignError, match="unknown layer 'dem'"):
+        with_source_overrides(cfg, {"dem": {"provider": "local", "path": "x.tif"}})
+    with pytest.raises(CampaignError, match="sources override is invalid: sources.elevation"):
+        with_source_overrides(cfg, {"elevation": {"provider": "local"}})

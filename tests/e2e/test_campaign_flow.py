@@ -94,6 +94,8 @@ def test_mlflow_parent_and_nested_trajectory_runs(flow_result):
         assert "projected_mIoU_cm6" in child.data.metrics and "refined_mIoU_cm6" in child.data.metrics
     artifacts = {a.path for a in client.list_artifacts(parent.info.run_id)}
     assert {"metrics.json", "legend.png", "confusion_refined.png"} <= artifacts
+    for tid in result["trajectories"]:  # sample strips per trajectory, not overwriting each other
+        assert {a.path for a in client.list_artifacts(parent.info.run_id, tid)} >= {f"{tid}/samples.png"}
 
 
 def test_rerun_reuses_finished_frames(flow_result, small_campaign):
