@@ -173,12 +173,13 @@ def generate_campaign(
     lut[: len(MATERIAL_TO_DW)] = classes.lookup_table("dynamic-world", "cm6")[MATERIAL_TO_DW]
     sky_cm6 = classes.scheme("cm6").id_of("sky")
     traj_meta = []
-    with LabelRenderer(camera) as renderer:
+    # one renderer per mesh topology: each keeps its GL buffers from frame to frame
+    with LabelRenderer(camera) as near.renderer, LabelRenderer(camera) as far.renderer:
         for i, (plan, leg) in enumerate(zip(plans, legs, strict=True)):
             traj_meta.append(
                 _write_trajectory(
                     out / "trajectories" / plan.name, world, frame_map, camera, plan, leg, p,
-                    near, far, renderer, lut, sky_cm6, rng_traj[i], altitude_mode, time_offset_s,
+                    near, far, lut, sky_cm6, rng_traj[i], altitude_mode, time_offset_s,
                 )
             )  # fmt: skip
     config = _campaign_yaml(world, camera, plans, files, seed, preset, p, altitude_mode, time_offset_s)
@@ -213,6 +214,7 @@ class _Truth:
     terrain: SemanticTerrain
     residual: np.ndarray
     spec: MeshSpec = MeshSpec()
+    renderer: LabelRenderer | None = None
 
     def residual_at(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Bilinear residual (K) at map points (edge values outside)."""
@@ -255,8 +257,8 @@ def _write_rasters(folder: Path, world: World, fine: WorldLayers, coarse: WorldL
     return files
 
 
-def _write_trajectory(folder, world, frame_map, camera, plan, leg, p, near, far, renderer, lut,
-                      sky_cm6, rng, altitude_mode, time_offset_s) -> dict:  # fmt: skip
+def _write_trajectory(folder, world, frame_map, camera, plan, leg, p, near, far, lut, sky_cm6, rng,
+                      altitude_mode, time_offset_s) -> dict:  # fmt: skip
     mount = flight.camera_mount(flight.MOUNT_PITCH_DEG)
     t0 = EPOCH_S + 600.0 * int(plan.name[1:3])
     frame_t = np.arange(p.frames) / p.fps + rng.uniform(-0.004, 0.004, p.frames)
@@ -281,7 +283,7 @@ def _write_trajectory(folder, world, frame_map, camera, plan, leg, p, near, far,
     grid = camera.normalized_pixel_grid().reshape(-1, 2)
     lines = ["frame,timestamp"]
     for k, pose in enumerate(poses):
-        material, depth, residual = _render_truth(renderer, camera, pose, near, far, grid)
+        material, depth, residual = _render_truth(camera, pose, near, far, grid)
         up = (rays @ pose.R_render_cam[2]).reshape(material.shape)
         dist = depth / np.maximum(rays[:, 2].reshape(material.shape), 1e-6)
         frame = cam.frame(material, residual, dist, up, float(frame_t[k]))
@@ -307,15 +309,15 @@ def _interp_q(leg: flight.VehicleStates, t: np.ndarray) -> np.ndarray:
     return slerp(leg.q_ned_body[i], leg.q_ned_body[i + 1], frac)
 
 
-def _render_truth(renderer: LabelRenderer, camera, pose, near: _Truth, far: _Truth,
+def _render_truth(camera, pose, near: _Truth, far: _Truth,
                   grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Material ids, optical-axis depth and thermal residual of one frame.
 
     The 1 m truth where it is met, else the whole-extent one; the residual is sampled at each
     pixel's surface point (``E = E0 + k d (R (x, y, 1))_E``, as the renderer looks classes up).
     """
-    a = renderer.render(build_mesh(near.terrain, pose, camera, near.spec), pose)
-    b = renderer.render(build_mesh(far.terrain, pose, camera, far.spec), pose)
+    a = near.renderer.render(build_mesh(near.terrain, pose, camera, near.spec), pose)
+    b = far.renderer.render(build_mesh(far.terrain, pose, camera, far.spec), pose)
     use_far = a.labels >= thermal.SKY
     material = np.where(use_far, b.labels, a.labels)
     depth = np.where(use_far, b.depth, a.depth)

@@ -86,6 +86,45 @@ def perlin(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     return np.broadcast_to(n0 + v * (n1 - n0), shape)
 
 
+def perlin_grid(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
+    """:func:`perlin` on the grid ``x (W,) x y (H,)`` of lattice coordinates: ``(H, W)`` float32.
+
+    The same values as ``perlin(x[None, :], y[:, None], seed)`` up to float rounding, computed
+    without per-point gathers: along a row of lattice cells the noise is
+    ``P0 + a Q0 + v D + b Q1`` with per-column terms (``P0, Q0, D, Q1``: gradients at the
+    cell's corners times column offsets) and per-row weights (``a = fy (1 - v)``,
+    ``b = v (fy - 1)``), so each pixel costs a few multiply-adds of row-gathered arrays.
+    """
+    x = np.asarray(x, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    x0, y0 = np.floor(x), np.floor(y)
+    fx = (x - x0).astype(np.float32)
+    fy = (y - y0).astype(np.float32)
+    ix, iy = x0.astype(np.int64), y0.astype(np.int64)
+    # lattice rows and columns touched, and the gradients at them
+    lx = np.arange(int(ix.min()), int(ix.max()) + 2, dtype=np.int64)
+    ly = np.arange(int(iy.min()), int(iy.max()) + 2, dtype=np.int64)
+    k = (hash_uint64(lx[None, :], ly[:, None], seed) & np.uint64(15)).astype(np.intp)
+    gx, gy = _GRADIENTS[k, 0], _GRADIENTS[k, 1]  # (len(ly), len(lx))
+    cx = ix - lx[0]
+    u = fx * fx * fx * (fx * (fx * 6 - 15) + 10)
+    v = fy * fy * fy * (fy * (fy * 6 - 15) + 10)
+    # per lattice row j (corners at rows j and j + 1) and pixel column: the column terms
+    gx0, gx1 = gx[:, cx], gx[:, cx + 1]  # gradient x at the left / right corners
+    gy0, gy1 = gy[:, cx], gy[:, cx + 1]
+    a00 = gx0[:-1] * fx + u * (gx1[:-1] * (fx - 1) - gx0[:-1] * fx)  # P0: x part of row j
+    b00 = gy0[:-1] + u * (gy1[:-1] - gy0[:-1])  # Q0: y-gradient blend of row j
+    a01 = gx0[1:] * fx + u * (gx1[1:] * (fx - 1) - gx0[1:] * fx)  # P1
+    b01 = gy0[1:] + u * (gy1[1:] - gy0[1:])  # Q1
+    d = a01 - a00
+    r = iy - ly[0]
+    fyc, vc = fy[:, None], v[:, None]
+    out = a00[r] + (fyc * (1 - vc)) * b00[r]
+    out += vc * d[r]
+    out += (vc * (fyc - 1)) * b01[r]
+    return out
+
+
 def _octaves(
     wavelength: float, octaves: int, persistence: float, min_wavelength: float
 ) -> tuple[list[tuple[int, float, float]], float]:
@@ -209,11 +248,11 @@ def fbm_grid(
     for (sx, sy), octs in groups.items():
         mx = -(-(len(x) - 1) // sx) + 1
         my = -(-(len(y) - 1) // sy) + 1
-        xs = (x[0] + (x[-1] - x[0]) / max(len(x) - 1, 1) * sx * np.arange(mx))[None, :]
-        ys = (y[0] + (y[-1] - y[0]) / max(len(y) - 1, 1) * sy * np.arange(my))[:, None]
+        xs = x[0] + (x[-1] - x[0]) / max(len(x) - 1, 1) * sx * np.arange(mx)
+        ys = y[0] + (y[-1] - y[0]) / max(len(y) - 1, 1) * sy * np.arange(my)
         sub = np.zeros((my, mx), dtype=np.float32)
         for k, amp, freq in octs:
-            sub += amp * _octave(xs, ys, k, freq, seed)
+            sub += amp * perlin_grid(xs * freq + 17.31 * k, ys * freq - 9.77 * k, seed * 131 + k)
         if sy > 1:
             sub = _lerp_axis(sub, len(y), sy, 0)
         if sx > 1:

@@ -55,7 +55,7 @@ def write_geotiff(
         with rasterio.open(
             tmp, "w", driver="GTiff", width=data.shape[2], height=data.shape[1], count=data.shape[0],
             dtype=data.dtype, crs=CRS.from_user_input(crs), transform=transform, nodata=nodata,
-            tiled=True, blockxsize=256, blockysize=256, compress="deflate", predictor=predictor,
+            tiled=True, blockxsize=256, blockysize=256, compress="deflate", zlevel=1, predictor=predictor,
             interleave="band" if data.shape[0] > 1 else "pixel",
         ) as dst:  # fmt: skip
             dst.write(data)

@@ -4,8 +4,8 @@ The truth is rendered with the *material* ids as the land cover, and each pixel'
 temperature residual (texture, roof offsets, shade, moisture; float kelvin, see
 :meth:`~autoseg.synth.world.World.evaluate`) is sampled bilinearly at the pixel's surface point
 (from the rendered depth), so the texture stays put on the ground from frame to frame and has no
-quantisation steps. This module turns materials and residuals into temperatures, adds sky (colder
-upwards), atmospheric path (towards air temperature with distance), then the camera: optical
+quantisation steps. This module turns materials and residuals into temperatures, adds sky (cold, smooth,
+colder upwards), atmospheric path (towards air temperature with distance), then the camera: optical
 blur, vignetting, a per-trajectory column pattern, temporal noise and a slow gain and offset
 drift, to counts (about 55 counts per kelvin around 8000).
 """
@@ -19,8 +19,8 @@ from autoseg.synth.world import MEAN_TEMPERATURE_C
 
 SKY, UNKNOWN = 254, 255
 AIR_C = 12.0
-SKY_HORIZON_C = -8.0
-SKY_ZENITH_C = -45.0
+SKY_HORIZON_C = -20.0  # clear sky: very cold and smooth (about 1.5 K over the 10 degrees seen)
+SKY_ZENITH_C = -30.0
 COUNTS_PER_K = 55.0
 COUNTS_AT_10C = 8000.0
 
@@ -41,7 +41,7 @@ class ThermalCamera:
         self.columns = rng.normal(0.0, 3.0, w).astype(np.float32)[None, :]
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         r2 = ((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (w / 2)) ** 2
-        self.vignette = (-140.0 * r2).astype(np.float32)
+        self.vignette = (-50.0 * r2).astype(np.float32)
         self.drift_phase = rng.uniform(0, 2 * np.pi, 2)
 
     def frame(
@@ -62,8 +62,7 @@ class ThermalCamera:
         temp = MEAN_TEMPERATURE_C[np.where(surface, material, 0)] + np.where(surface, residual_k, 0.0)
         tau = np.exp(-np.maximum(depth_m, 0.0) / 2500.0)
         temp = AIR_C + (temp - AIR_C) * tau
-        elev = np.clip(ray_up, 0.0, 1.0)
-        sky_t = SKY_HORIZON_C + (SKY_ZENITH_C - SKY_HORIZON_C) * np.sqrt(elev)
+        sky_t = SKY_HORIZON_C + (SKY_ZENITH_C - SKY_HORIZON_C) * np.clip(ray_up, 0.0, 1.0)
         # below the horizon with no surface (unknown): haze at air temperature
         temp = np.where(material == SKY, sky_t, np.where(material == UNKNOWN, AIR_C - 3.0, temp))
         temp = cv2.GaussianBlur(temp.astype(np.float32), (0, 0), 0.9 * max(self.scale, 0.4))
