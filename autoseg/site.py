@@ -88,6 +88,7 @@ def _native_footprint(source: RasterSource, crs: str) -> tuple[tuple[float, floa
                 lat = 0.5 * (ds.bounds.bottom + ds.bounds.top)
                 size = abs(ds.res[1]) * 111_320.0
                 size = min(size, abs(ds.res[0]) * 111_320.0 * math.cos(math.radians(lat)))
+                size = round(size, 1) or size  # a 10 m product in degrees is ~9.9997 m: use 10
             else:
                 size = min(abs(ds.res[0]), abs(ds.res[1])) * ds.crs.linear_units_factor[1]
             return bounds, float(size)
