@@ -8,7 +8,9 @@ One :class:`LabelRenderer` per camera, reused for every frame. Per frame it
 2. maps it to the raw (distorted) geometry with a precomputed nearest-neighbour gather;
 3. for every raw pixel, intersects the pixel's own ray (OpenCV's iterative undistortion of its
    centre) at the rendered depth and looks the land cover up there (nearest pixel, the raster's full
-   resolution, ids exactly as they are; 255 where the land cover or the elevation is unknown);
+   resolution, ids exactly as they are; 255 where the land cover or the elevation is unknown); a
+   terrain's detail layer (:attr:`~autoseg.terrain.SemanticTerrain.detail`) is looked up the same
+   way and wins where it holds a class;
 4. pixels that meet no terrain are sky (254) if their ray points above the geometric horizon of a
    sphere of radius :data:`~autoseg.geo.pose.EARTH_RADIUS_M` at the lowest terrain height in the
    mesh seen from the camera height, else unknown (255).
@@ -361,6 +363,8 @@ class LabelRenderer:
         flat[~inside] = 0
         labels = known.ravel()[flat]
         labels[~inside] = UNKNOWN
+        if terrain.detail is not None:
+            self._detail_lookup(terrain, labels, hit, col, row)
         # no terrain met: sky above the geometric horizon, unknown below
         miss = ~hit
         if miss.any():
@@ -368,6 +372,32 @@ class LabelRenderer:
             labels[miss & (up > -np.sin(self.horizon_dip(mesh, pose)))] = SKY
         shape = (cam.height, cam.width)
         return RenderResult(labels=labels.reshape(shape), depth=depth.reshape(shape))
+
+    @staticmethod
+    def _detail_lookup(terrain, labels: np.ndarray, hit: np.ndarray, col: np.ndarray,
+                       row: np.ndarray) -> None:
+        """Overwrite ``labels`` with the terrain's detail layer where it holds a known class.
+
+        ``col``, ``row``: each pixel's surface point in base land cover pixels; the detail grid is
+        an affine rescaling of it (both north-up on one CRS), so the cost is a few array ops.
+        """
+        kd = terrain.known_detail
+        t, td = terrain.landcover_transform, terrain.detail_transform
+        sx, sy = t.a / td.a, t.e / td.e
+        dcol = col * np.float32(sx) + np.float32((t.c - td.c) / td.a)
+        drow = row * np.float32(sy) + np.float32((t.f - td.f) / td.e)
+        rows, cols = kd.shape
+        inside = hit & (dcol >= 0) & (dcol < cols) & (drow >= 0) & (drow < rows)
+        idx = np.flatnonzero(inside)
+        if idx.size == 0:
+            return
+        itype = np.int32 if rows * cols < 2**31 else np.intp
+        flat = drow[idx].astype(itype)
+        flat *= cols
+        flat += dcol[idx].astype(itype)
+        fine = kd.ravel()[flat]
+        ok = fine != UNKNOWN
+        labels[idx[ok]] = fine[ok]
 
     @staticmethod
     def horizon_dip(mesh: TerrainMesh, pose: CameraPose) -> float:

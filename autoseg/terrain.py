@@ -2,6 +2,11 @@
 
 :class:`SemanticTerrain` holds both rasters on the map frame (see docs/conventions.md) and samples
 them: heights bilinearly (NaN outside or next to nodata), classes by nearest pixel (255 outside).
+It may also hold a **detail layer**: a finer land cover over part of the area (e.g. the dense CRF's
+1 m refinement over the imagery's footprint, :mod:`autoseg.crf`), on its own grid, same CRS and
+class scheme as the base. Class lookups consult the detail layer first and fall back to the base
+land cover where the detail layer has no class (outside its footprint or nodata), so the far field
+keeps the base classes and nothing known becomes unknown.
 
 :func:`build_mesh` builds, per frame, a camera-facing triangle mesh in the render frame: a **polar
 grid around the camera's nadir** (``n_range`` rings x ``n_lateral + 1`` azimuths) restricted to the
@@ -10,8 +15,9 @@ horizontal sector the camera can see and clipped to a window of ``forward_m`` ah
 geometrically from ``near_spacing_m`` (full raster resolution) at the nadir to the window's far
 corner, so the mesh is fine where the camera looks close and coarse far away (the paper's
 250 x 200 points for 10 km x 8 km). The rings are spent only over the distances at which terrain
-can be seen (bounded with a block min/max of the DEM and the rays' elevation extremes). When the nadir or the zenith is inside the field of view
-(steep views, straight down), the sector is the full circle. Rings beyond the window edge are
+can be seen (bounded with a block min/max of the DEM and the rays' elevation extremes). When the
+nadir or the zenith is inside the field of view (steep views, straight down), the sector is the
+full circle. Rings beyond the window edge are
 clamped to it (degenerate triangles, harmless), so the index buffer is static.
 """
 
@@ -48,6 +54,9 @@ class SemanticTerrain:
         elevation: float32 ``(rows, cols)`` orthometric heights in metres, NaN = nodata.
         elevation_transform: affine transform of ``elevation``.
         crs: the map frame CRS (the campaign's UTM zone), same for both rasters.
+        detail: optional finer uint8 ``(rows, cols)`` land cover over part of the area, in the
+            same class scheme as ``landcover``, 255 = no detail there (the base is used).
+        detail_transform: affine transform of ``detail`` (north-up, same CRS).
     """
 
     landcover: np.ndarray
@@ -55,6 +64,8 @@ class SemanticTerrain:
     elevation: np.ndarray
     elevation_transform: Affine
     crs: str
+    detail: np.ndarray | None = None
+    detail_transform: Affine | None = None
 
     def __post_init__(self) -> None:
         lc = np.asarray(self.landcover)
@@ -76,13 +87,26 @@ class SemanticTerrain:
         self.elevation = np.ascontiguousarray(el, dtype=np.float32)
         _north_up(self.landcover_transform, "landcover")
         _north_up(self.elevation_transform, "elevation")
+        if (self.detail is None) != (self.detail_transform is None):
+            raise ValueError("give both detail and detail_transform, or neither")
+        if self.detail is not None:
+            d = np.asarray(self.detail)
+            if d.ndim == 3 and d.shape[0] == 1:
+                d = d[0]
+            if d.ndim != 2 or d.dtype != np.uint8:
+                raise ValueError(
+                    f"detail land cover must be a uint8 (rows, cols) array, got {d.dtype} {d.shape}"
+                )
+            self.detail = np.ascontiguousarray(d)
+            _north_up(self.detail_transform, "detail land cover")  # type: ignore[arg-type]
 
     @classmethod
-    def from_rasters(cls, landcover, elevation) -> SemanticTerrain:
-        """Build from two :class:`autoseg.sources.base.GeoRaster` on the same CRS.
+    def from_rasters(cls, landcover, elevation, detail=None) -> SemanticTerrain:
+        """Build from :class:`autoseg.sources.base.GeoRaster` layers on the same CRS.
 
         Land cover band 0 is the class raster; its ``nodata`` value (if not 255) becomes 255.
-        Elevation band 0; its ``nodata`` value (if any) becomes NaN.
+        Elevation band 0; its ``nodata`` value (if any) becomes NaN. ``detail``: an optional finer
+        land cover (same scheme as ``landcover``), nodata handled like the land cover's.
         """
         from pyproj import CRS
 
@@ -91,19 +115,25 @@ class SemanticTerrain:
                 f"land cover CRS {landcover.crs!r} differs from elevation CRS {elevation.crs!r}; "
                 "reproject both onto the campaign's UTM grid first"
             )
-        lc = np.asarray(landcover.data)
-        lc = lc[0] if lc.ndim == 3 else lc
-        if landcover.nodata is not None and landcover.nodata != NODATA_CLASS:
-            lc = np.where(lc == landcover.nodata, NODATA_CLASS, lc)
-        if lc.dtype != np.uint8:
-            if np.nanmax(lc) > 255 or np.nanmin(lc) < 0:
-                raise ValueError("land cover ids must fit in uint8 (0-254, 255 = nodata)")
-            lc = lc.astype(np.uint8)
+        lc = _class_band(landcover, "land cover")
         el = np.asarray(elevation.data, dtype=np.float32)
         el = el[0] if el.ndim == 3 else el
         if elevation.nodata is not None and not np.isnan(elevation.nodata):
             el = np.where(el == np.float32(elevation.nodata), np.float32(np.nan), el)
-        return cls(lc, landcover.transform, el, elevation.transform, str(landcover.crs))
+        det, det_t = None, None
+        if detail is not None:
+            if CRS.from_user_input(detail.crs) != CRS.from_user_input(landcover.crs):
+                raise ValueError(
+                    f"detail land cover CRS {detail.crs!r} differs from the land cover CRS "
+                    f"{landcover.crs!r}; reproject it onto the campaign's UTM CRS first"
+                )
+            det, det_t = _class_band(detail, "detail land cover"), detail.transform
+        return cls(lc, landcover.transform, el, elevation.transform, str(landcover.crs), det, det_t)
+
+    @property
+    def has_detail(self) -> bool:
+        """Whether a detail land cover layer is present."""
+        return self.detail is not None
 
     @property
     def landcover_resolution(self) -> float:
@@ -147,8 +177,15 @@ class SemanticTerrain:
         return np.where(inside, h, np.nan)
 
     def sample_class(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """Land cover id (nearest pixel) at map points (vectorised), 255 outside the raster."""
-        return _nearest(self.landcover, self.landcover_transform, e, n)
+        """Land cover id (nearest pixel) at map points (vectorised), 255 outside the raster.
+
+        Where a detail layer holds a class it wins; elsewhere the base land cover's id.
+        """
+        base = _nearest(self.landcover, self.landcover_transform, e, n)
+        if self.detail is None:
+            return base
+        fine = _nearest(self.detail, self.detail_transform, e, n)  # type: ignore[arg-type]
+        return np.where(fine != NODATA_CLASS, fine, base)
 
     @cached_property
     def known_class(self) -> np.ndarray:
@@ -157,9 +194,19 @@ class SemanticTerrain:
         Computed once per terrain. Where the DEM has no NaN this is a cheap extent test; otherwise
         the DEM is sampled (bilinearly, as the mesh is) at every land cover pixel centre.
         """
-        rows, cols = self.landcover.shape
-        t = self.landcover_transform
-        out = self.landcover.copy()
+        return self._known(self.landcover, self.landcover_transform)
+
+    @cached_property
+    def known_detail(self) -> np.ndarray | None:
+        """The detail layer with 255 also where the elevation is unknown (None without one)."""
+        if self.detail is None:
+            return None
+        return self._known(self.detail, self.detail_transform)  # type: ignore[arg-type]
+
+    def _known(self, raster: np.ndarray, t: Affine) -> np.ndarray:
+        """``raster`` (on transform ``t``) with 255 where the elevation is unknown."""
+        rows, cols = raster.shape
+        out = raster.copy()
         e = t.c + (np.arange(cols) + 0.5) * t.a
         n = t.f + (np.arange(rows) + 0.5) * t.e
         if not np.isnan(self.elevation).any():
@@ -213,7 +260,24 @@ class SemanticTerrain:
 
     def sample_known_class(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Like :meth:`sample_class`, but 255 where the elevation is unknown too."""
-        return _nearest(self.known_class, self.landcover_transform, e, n)
+        base = _nearest(self.known_class, self.landcover_transform, e, n)
+        if self.detail is None:
+            return base
+        fine = _nearest(self.known_detail, self.detail_transform, e, n)  # type: ignore[arg-type]
+        return np.where(fine != NODATA_CLASS, fine, base)
+
+
+def _class_band(raster, what: str) -> np.ndarray:
+    """Band 0 of a class :class:`GeoRaster` as uint8 with 255 nodata."""
+    lc = np.asarray(raster.data)
+    lc = lc[0] if lc.ndim == 3 else lc
+    if raster.nodata is not None and raster.nodata != NODATA_CLASS:
+        lc = np.where(lc == raster.nodata, NODATA_CLASS, lc)
+    if lc.dtype != np.uint8:
+        if np.nanmax(lc) > 255 or np.nanmin(lc) < 0:
+            raise ValueError(f"{what} ids must fit in uint8 (0-254, 255 = nodata)")
+        lc = lc.astype(np.uint8)
+    return lc
 
 
 def _nearest(raster: np.ndarray, t: Affine, e: np.ndarray, n: np.ndarray) -> np.ndarray:

@@ -12,11 +12,7 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +20,7 @@ from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 
 from autoseg.crf.dense import CRFParams, save_preset
-from autoseg.crf.tiles import RasterInputs, dask_client, refine_raster
+from autoseg.crf.tiles import RasterInputs, dask_client, refine_cache_key, refine_raster_cached  # noqa: F401 (re-export)
 from autoseg.crf.tune import (
     SearchSpace,
     clamp_to_space,
@@ -35,27 +31,6 @@ from autoseg.crf.tune import (
     trial_values,
 )
 from tasks import runtime, tracking
-
-
-def _file_stamp(path: str | None) -> list:
-    if path is None:
-        return [None]
-    st = os.stat(path)
-    return [str(Path(path).resolve()), st.st_size, int(st.st_mtime_ns)]
-
-
-def refine_cache_key(inputs: RasterInputs, params: CRFParams, tile: int, halo: int | None) -> str:
-    """A stable key of one refinement (inputs' identity, parameters, tiling)."""
-    d = asdict(inputs)
-    d.pop("options", None)
-    d["landcover"] = _file_stamp(inputs.landcover)
-    d["imagery"] = _file_stamp(inputs.imagery)
-    d["height"] = _file_stamp(inputs.height)
-    p = params.to_dict()
-    blob = json.dumps({"inputs": d, "params": {k: p[k] for k in sorted(p) if k not in
-                                                ("description", "source", "band_units")},
-                       "tile": tile, "halo": halo}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 @task(name="crf-refine-landcover", cache_policy=NO_CACHE)
@@ -71,15 +46,13 @@ def refine_landcover_task(
 ) -> str:
     """Refine ``inputs`` with ``params`` into a cached COG; return its path."""
     folder = Path(out_dir) if out_dir else runtime.cache_dir() / "crf"
-    key = refine_cache_key(inputs, params, tile, halo)
-    path = folder / f"landcover-crf-{key}.tif"
-    if path.exists():
+    path, res = refine_raster_cached(inputs, params, folder, tile=tile, halo=halo,
+                                     scheduler=scheduler, n_workers=n_workers)
+    if res is None:
         get_run_logger().info("refined land cover cached: %s", path)
-        return str(path)
-    res = refine_raster(inputs, params, path, tile=tile, halo=halo, scheduler=scheduler,
-                        n_workers=n_workers)
-    get_run_logger().info("refined %s x %s px in %d tiles on %d workers: %.1f s -> %s",
-                          *res.shape, res.tiles, res.workers, res.seconds, path)
+    else:
+        get_run_logger().info("refined %s x %s px in %d tiles on %d workers: %.1f s -> %s",
+                              *res.shape, res.tiles, res.workers, res.seconds, path)
     return str(path)
 
 

@@ -56,7 +56,7 @@ def make_terrain(e0, n0, a, b, c, half=4500.0):
     return SemanticTerrain(lc, lt, el.astype(np.float32), et, CRS)
 
 
-def reference(camera, lat, lon, h_cam, ypr_deg, mount_ypr_deg, a, b, c):
+def reference(camera, lat, lon, h_cam, ypr_deg, mount_ypr_deg, a, b, c, classify=checker):
     """Analytic labels (and whether a pixel is comparable) for every raw pixel."""
     v, u = np.mgrid[0 : camera.height, 0 : camera.width].astype(np.float64)
     pix = np.stack([u.ravel(), v.ravel()], 1).reshape(-1, 1, 2)
@@ -89,7 +89,7 @@ def reference(camera, lat, lon, h_cam, ypr_deg, mount_ypr_deg, a, b, c):
     n = n0 + k * t * gy
     labels = np.full(len(t), 253, dtype=np.uint8)  # 253: not compared
     near = hit & (d < 0.9 * 1500.0)
-    labels[near] = checker(e[near], n[near])
+    labels[near] = classify(e[near], n[near])
     labels[np.degrees(np.arcsin(up)) > 0.3] = SKY
     # below the geometric horizon of the lowest terrain (flat cases) and far outside the window
     dip = np.arccos(R_EARTH / (R_EARTH + h_cam - c))
@@ -349,3 +349,56 @@ def test_osmesa_and_egl_give_the_same_labels(tmp_path):
     same = (paths["egl"] == paths[platform]).mean()
     assert same > 0.999, same
     assert np.isin(paths[platform], CLASSES).mean() > 0.5
+
+
+DETAIL_CLASSES = np.array([3, 5], dtype=np.uint8)
+
+
+def test_detail_layer_is_looked_up_per_pixel(renderers):
+    """A 1 m detail layer over part of the view: its classes inside, the base's outside.
+
+    Detail: 20 m squares of ids 3/5 offset 5 m from the base's 10 m checkerboard of 2/7, over a
+    box covering part of the view, with a nodata hole (the base shows through it).
+    """
+    lat, lon, h, ypr, mypr, a, b, c, distorted = CASES["flat_oblique_distorted"]
+    e0, n0 = Transformer.from_crs("EPSG:4326", CRS, always_xy=True).transform(lon, lat)
+    box = (np.floor(e0) - 300.0, np.floor(n0) + 150.0, np.floor(e0) + 500.0, np.floor(n0) + 700.0)
+    hole = (box[0] + 300.0, box[1] + 100.0, box[0] + 400.0, box[1] + 200.0)
+
+    def in_box(e, n, bx):
+        return (e >= bx[0]) & (e < bx[2]) & (n >= bx[1]) & (n < bx[3])
+
+    def fine(e, n):
+        parity = (np.floor((e - 5) / 20.0) + np.floor((n - 5) / 20.0)) % 2
+        return DETAIL_CLASSES[parity.astype(int)]
+
+    def truth(e, n):
+        use = in_box(e, n, box) & ~in_box(e, n, hole)
+        return np.where(use, fine(e, n), checker(e, n))
+
+    ref, _, _ = reference(DISTORTED, lat, lon, h, ypr, mypr, a, b, c, classify=truth)
+    base = make_terrain(e0, n0, a, b, c)
+    cols, rows = int(box[2] - box[0]), int(box[3] - box[1])
+    cc, rr = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
+    ee, nn = box[0] + cc, box[3] - rr
+    detail = np.where(in_box(ee, nn, hole), 255, fine(ee, nn)).astype(np.uint8)
+    terrain = SemanticTerrain(
+        base.landcover, base.landcover_transform, base.elevation, base.elevation_transform, CRS,
+        detail, Affine(1.0, 0, box[0], 0, -1.0, box[3]),
+    )
+    pose = camera_pose(
+        lat, lon, h, quat_from_euler_zyx(*np.radians(ypr)), CameraMount((0.5, 0.5, 0.5, 0.5)),
+        MapFrame(CRS),
+    )
+    out = renderers[distorted].render(build_mesh(terrain, pose, DISTORTED, SPEC), pose)
+    plain = renderers[distorted].render(build_mesh(base, pose, DISTORTED, SPEC), pose)
+    mask = away_from_boundaries(ref)
+    in_detail = mask & np.isin(ref, DETAIL_CLASSES)
+    in_base = mask & np.isin(ref, CLASSES)
+    assert in_detail.mean() > 0.05 and in_base.mean() > 0.02, "scene must show both layers"
+    assert (out.labels[in_detail] == ref[in_detail]).mean() >= 0.99
+    assert (out.labels[in_base] == ref[in_base]).mean() >= 0.99
+    # the detail layer never makes a pixel unknown that the base knows, and changes nothing else
+    assert not np.any((out.labels == UNKNOWN) & (plain.labels != UNKNOWN))
+    same = ~np.isin(out.labels, DETAIL_CLASSES)
+    np.testing.assert_array_equal(out.labels[same], plain.labels[same])

@@ -170,3 +170,62 @@ def test_height_range_blocks():
     assert lo <= 50.0 + 0.1 * 1000.0 and hi >= 50.0 + 0.1 * 1500.0
     assert hi - lo < 0.1 * 500.0 + 2 * 0.1 * 64 * 3.0 + 1.0  # block-conservative, not global
     assert np.isnan(t.height_range(X0 - 900.0, Y1 - 100.0, X0 - 10.0, Y1 - 10.0)[0])
+
+
+def detail_terrain(el=None):
+    """Base: 10 m ids 0-6 x 10-30 (plane_terrain); detail: 1 m ids 100/101 over a 200 m box."""
+    t = plane_terrain()
+    detail = np.full((200, 200), 100, np.uint8)
+    detail[:, 100:] = 101
+    detail[50:60, 50:60] = 255  # a hole of nodata inside the footprint
+    dt = Affine(1.0, 0, X0 + 500.0, 0, -1.0, Y1 - 700.0)
+    return SemanticTerrain(
+        t.landcover, t.landcover_transform, t.elevation if el is None else el,
+        t.elevation_transform, CRS, detail, dt,
+    )
+
+
+def test_detail_layer_wins_inside_its_footprint_base_outside():
+    t = detail_terrain()
+    base = plane_terrain()
+    e = np.array([X0 + 510.5, X0 + 650.5, X0 + 555.5, X0 + 499.5, X0 + 700.5, X0 + 10.0, X0 - 1])
+    n = np.array([Y1 - 710.5, Y1 - 890.5, Y1 - 755.5, Y1 - 710.0, Y1 - 710.0, Y1 - 10.0, Y1 - 1])
+    got = t.sample_class(e, n)
+    # detail (left, right half), hole -> base, just west / east of the box -> base, far -> base
+    expect_base = base.sample_class(e, n)
+    np.testing.assert_array_equal(got[:2], [100, 101])
+    np.testing.assert_array_equal(got[2:], expect_base[2:])
+    assert got[-1] == 255 and (got[:-1] != 255).all()  # unknown only where the base is unknown
+    np.testing.assert_array_equal(t.sample_known_class(e, n), got)
+
+
+def test_detail_layer_known_follows_the_elevation():
+    base = plane_terrain()
+    el = base.elevation.copy()
+    el[230:260, 160:200] = np.nan  # DEM hole over the detail box's west part (3 m pixels)
+    t = detail_terrain(el)
+    kd = t.known_detail
+    assert kd.shape == t.detail.shape and kd.dtype == np.uint8
+    # detail pixel (row 20, col 20) is at E = X0 + 520.5, N = Y1 - 720.5 -> DEM row 240, col 173
+    assert kd[20, 20] == 255 and kd[150, 150] == 101
+    e, n = np.array([X0 + 520.5, X0 + 650.5]), np.array([Y1 - 720.5, Y1 - 850.5])
+    np.testing.assert_array_equal(t.sample_known_class(e, n), [255, 101])
+    assert t.known_class[72, 52] == 255  # the base agrees that the height is unknown there
+
+
+def test_detail_layer_validation():
+    t = plane_terrain()
+    args = (t.landcover, t.landcover_transform, t.elevation, t.elevation_transform, CRS)
+    with pytest.raises(ValueError, match="both detail and detail_transform"):
+        SemanticTerrain(*args, np.zeros((4, 4), np.uint8), None)
+    with pytest.raises(ValueError, match="detail land cover must be a uint8"):
+        SemanticTerrain(*args, np.zeros((4, 4), np.int16), Affine(1, 0, X0, 0, -1, Y1))
+    with pytest.raises(ValueError, match="north-up"):
+        SemanticTerrain(*args, np.zeros((4, 4), np.uint8), Affine(1, 0, X0, 0, 1, Y1))
+    lc = GeoRaster(t.landcover[None], t.landcover_transform, CRS, None)
+    el = GeoRaster(t.elevation[None], t.elevation_transform, CRS, None)
+    det = GeoRaster(np.array([[[0, 7]]], np.uint8), Affine(1, 0, X0, 0, -1, Y1), CRS, 7)
+    td = SemanticTerrain.from_rasters(lc, el, det)
+    assert td.has_detail and td.detail.tolist() == [[0, 255]]
+    with pytest.raises(ValueError, match="detail land cover CRS"):
+        SemanticTerrain.from_rasters(lc, el, GeoRaster(det.data, det.transform, "EPSG:32612", 7))
