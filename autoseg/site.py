@@ -2,8 +2,15 @@
 
 ``campaign -> sources -> terrain``: :func:`area_of_interest` takes the flights' footprint plus the
 render window, :func:`layer_grid` picks a grid for each layer on the campaign's UTM CRS, and
-:func:`load_terrain` reads land cover (nearest) and elevation (cubic) onto those grids through the
-layer's provider and returns the :class:`~autoseg.terrain.SemanticTerrain` the projection uses.
+:func:`prepare_terrain` reads land cover (nearest) and elevation (cubic) onto those grids through
+the layer's provider and stores them; :func:`load_prepared_terrain` returns the
+:class:`~autoseg.terrain.SemanticTerrain` the projection uses.
+
+With ``refinement: {method: crf}`` (see docs/crf.md) the land cover is also refined by the dense
+CRF on the imagery (:func:`autoseg.crf.tiles.refine_raster_cached`, cached under
+``<cache>/crf``) and the refined raster becomes the terrain's **detail layer** (``detail.tif``, on
+the UTM CRS at the imagery's resolution, over the imagery's footprint); the base land cover is
+mapped to the same ``crf7`` scheme and still covers the far field.
 """
 
 from __future__ import annotations
@@ -11,13 +18,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from datetime import UTC, date, datetime, timedelta
+from pathlib import Path
 
 import numpy as np
 import rasterio
 from rasterio.warp import transform_bounds
 
+from autoseg import classes
 from autoseg.campaign import Campaign
 from autoseg.config import CampaignError, SourceConfig
+from autoseg.crf.dense import CRF_SCHEME, CRFParams, load_preset
+from autoseg.crf.tiles import RasterInputs, refine_cache_key, refine_raster_cached
 from autoseg.geo.utm import MapFrame, utm_crs_for
 from autoseg.sources.base import GeoRaster, GridSpec, LayerKind, LayerRequest, RasterSource
 from autoseg.sources.local import LocalSource
@@ -176,8 +187,101 @@ def _write_geotiff(path, raster: GeoRaster, dtype: str, nodata: float | int) -> 
         raise
 
 
+@dataclass(frozen=True)
+class RefinementPlan:
+    """What ``refinement: {method: crf}`` refines, with what, and how it is tiled.
+
+    Attributes:
+        inputs: the CRF's rasters; ``inputs.landcover`` is ``None`` when the land cover comes from
+            a service (the prepared ``landcover.tif`` is then refined).
+        params: the CRF parameters of ``preset``.
+        preset: the preset name or resolved path.
+        tile: core tile side, pixels.
+        halo: tile halo, pixels (``None``: the preset's default).
+        scheduler: Dask scheduler address (``None``: a local cluster).
+    """
+
+    inputs: RasterInputs
+    params: CRFParams
+    preset: str
+    tile: int
+    halo: int | None
+    scheduler: str | None
+
+    @property
+    def key(self) -> str:
+        """Key of the refinement (inputs' identity, parameters, tiling)."""
+        return refine_cache_key(self.inputs, self.params, self.tile, self.halo)
+
+
+def refinement_plan(campaign: Campaign) -> RefinementPlan | None:
+    """The land cover refinement ``campaign.yaml`` asks for, validated; ``None`` for ``none``.
+
+    Raises:
+        CampaignError: no imagery (neither ``refinement.imagery`` nor a local
+            ``sources.imagery``), a missing file, an unknown preset, or bands that do not match
+            the preset.
+    """
+    cfg = campaign.config.refinement
+    if cfg.method != "crf":
+        return None
+    if cfg.imagery:
+        imagery = campaign.resolve(cfg.imagery)
+    else:
+        src = campaign.config.sources.imagery
+        if src is None:
+            raise CampaignError(
+                "refinement: crf needs imagery: give `refinement.imagery: <GeoTIFF path>` or "
+                "`sources.imagery: {provider: local, path: ...}` (1-3 m RGB or RGB-NIR, e.g. NAIP)"
+            )
+        if src.provider != "local" or not src.path:
+            raise CampaignError(
+                f"refinement: crf reads a local imagery GeoTIFF, but sources.imagery uses provider "
+                f"{src.provider!r}; give `refinement.imagery: <path>` (a local or /vsicurl/ COG)"
+            )
+        imagery = campaign.resolve(src.path)
+    if "://" not in imagery and not imagery.startswith("/vsi") and not Path(imagery).exists():
+        raise CampaignError(f"refinement imagery {imagery} does not exist; fix the path in "
+                            "campaign.yaml (paths are relative to the campaign folder)")
+    preset = str(cfg.preset)
+    if preset.endswith((".yaml", ".yml")):
+        preset = campaign.resolve(preset)
+        if not Path(preset).exists():
+            raise CampaignError(f"refinement preset file {preset} does not exist")
+    try:
+        params = load_preset(preset)
+    except (KeyError, ValueError) as exc:
+        raise CampaignError(f"refinement.preset: {exc}") from None
+    if params.num_bands != len(cfg.bands):
+        raise CampaignError(
+            f"refinement: preset {params.name!r} conditions on {params.num_bands} imagery bands "
+            f"{list(params.bands)} but `bands:` lists {len(cfg.bands)} {list(cfg.bands)}; give one "
+            "1-based band index per preset band"
+        )
+    lc = campaign.config.sources.landcover
+    scheme_name = lc.scheme or "dynamic-world"
+    try:
+        classes.lookup_table(scheme_name, CRF_SCHEME)
+    except KeyError as exc:
+        raise CampaignError(f"refinement: land cover scheme {scheme_name!r} cannot be refined: "
+                            f"{exc}") from None
+    local = lc.provider == "local" and lc.path and not lc.options.get("bands")
+    inputs = RasterInputs(
+        landcover=campaign.resolve(lc.path) if local else None,  # type: ignore[arg-type]
+        imagery=imagery,
+        bands=tuple(cfg.bands),
+        src_scheme=scheme_name,
+        confidence=cfg.confidence,
+        image_scale=cfg.image_scale,
+    )
+    return RefinementPlan(inputs, params, preset, cfg.tile, cfg.halo, cfg.scheduler)
+
+
 def terrain_key(campaign: Campaign, site: SiteFrame) -> str:
-    """A stable key of the prepared terrain: both layers' source keys and grids."""
+    """A stable key of the prepared terrain: both layers' source keys and grids.
+
+    With a land cover refinement its key (inputs' identity, parameters, tiling) is part of it.
+    """
     import hashlib
 
     parts = [site.crs]
@@ -187,25 +291,114 @@ def terrain_key(campaign: Campaign, site: SiteFrame) -> str:
         grid = layer_grid(site, kind, cfg, source)
         request = LayerRequest(kind=kind, grid=grid, date_window=default_date_window(site.first_time))
         parts.append(f"{kind}:{source.cache_key(request)}:{grid}:{cfg.scheme}")
+    plan = refinement_plan(campaign)
+    if plan is not None:
+        parts.append(f"refinement:crf:{plan.key}")
     return hashlib.sha256("|".join(parts).encode()).hexdigest()[:20]
+
+
+def _read_detail(path, site: SiteFrame) -> GeoRaster:
+    """The refined COG (``crf7``, any CRS) onto the campaign's UTM CRS at its own resolution."""
+    cfg = SourceConfig(provider="local", path=str(path), scheme=CRF_SCHEME)
+    source = LocalSource(str(path), scheme=CRF_SCHEME)
+    grid = layer_grid(site, "landcover", cfg, source)
+    window = default_date_window(site.first_time)
+    raster = source.read(LayerRequest(kind="landcover", grid=grid, date_window=window))
+    raster.scheme = CRF_SCHEME
+    return raster
+
+
+def refine_detail(
+    campaign: Campaign, site: SiteFrame, plan: RefinementPlan, cache_dir, base_landcover=None
+) -> tuple[GeoRaster, dict]:
+    """Refine the land cover (cached under ``cache_dir/crf``) and read it as the detail layer.
+
+    Args:
+        campaign: the campaign.
+        site: its area of interest.
+        plan: from :func:`refinement_plan`.
+        cache_dir: the cache root (the refined COG goes to ``cache_dir/crf``).
+        base_landcover: the prepared base land cover GeoTIFF, refined when ``plan.inputs`` has
+            no land cover file (service providers).
+
+    Returns:
+        ``(detail, meta)``: the detail layer on the UTM CRS and what ``terrain.json`` records.
+    """
+    import dataclasses
+    from pathlib import Path
+
+    inputs = plan.inputs
+    if inputs.landcover is None:
+        if base_landcover is None:
+            raise ValueError("land cover from a service: pass the prepared base_landcover file")
+        inputs = dataclasses.replace(inputs, landcover=str(base_landcover))
+    path, result = refine_raster_cached(inputs, plan.params, Path(cache_dir) / "crf",
+                                        tile=plan.tile, halo=plan.halo, scheduler=plan.scheduler)
+    detail = _read_detail(path, site)
+    valid = detail.data[0] != 255
+    if not valid.any():
+        raise CampaignError(f"the refined land cover {path} does not overlap the flights' "
+                            "area; check that the imagery covers the site")
+    meta = {
+        "scheme": CRF_SCHEME,
+        "file": "detail.tif",
+        "method": "crf",
+        "refined": str(path),
+        "reused": result is None,
+        "refine_seconds": None if result is None else round(result.seconds, 2),
+        "preset": plan.preset,
+        "params": {k: v for k, v in plan.params.to_dict().items()
+                   if k in ("w1", "w2", "theta_alpha", "theta_gamma", "theta_beta", "iterations")},
+        "imagery": inputs.imagery,
+        "bands": list(inputs.bands),
+        "tile": plan.tile,
+        "halo": plan.halo if result is None else result.halo,
+        "resolution_m": detail.resolution,
+        "bounds": list(detail_bounds(detail)),
+        "coverage": float(valid.mean()),
+    }
+    return detail, meta
+
+
+def detail_bounds(raster: GeoRaster) -> tuple[float, float, float, float]:
+    """``(xmin, ymin, xmax, ymax)`` of a north-up raster."""
+    t = raster.transform
+    rows, cols = raster.shape
+    return (float(t.c), float(t.f + rows * t.e), float(t.c + cols * t.a), float(t.f))
 
 
 def prepare_terrain(campaign: Campaign, cache_dir, *, site: SiteFrame | None = None):
     """Read both layers onto the campaign's UTM grids and store them under ``cache_dir/<key>``.
 
     Reuses what exists: a second run over the same area with the same sources reads nothing.
-    Returns the folder holding ``landcover.tif``, ``elevation.tif`` and ``terrain.json``.
+    Returns the folder holding ``landcover.tif``, ``elevation.tif`` and ``terrain.json`` (and
+    ``detail.tif`` with ``refinement: {method: crf}``; ``landcover.tif`` is then in ``crf7``,
+    ``terrain.json``'s ``landcover_scheme``, and ``base_landcover_scheme`` names the source's).
     """
     import json
     from pathlib import Path
 
     site = site or area_of_interest(campaign)
+    plan = refinement_plan(campaign)
     folder = Path(cache_dir) / "terrain" / terrain_key(campaign, site)
-    if all((folder / f).exists() for f in TERRAIN_FILES):
+    files = TERRAIN_FILES + (("detail.tif",) if plan is not None else ())
+    if all((folder / f).exists() for f in files):
         return folder
     folder.mkdir(parents=True, exist_ok=True)
     landcover = read_layer(campaign, site, "landcover")
     elevation = read_layer(campaign, site, "elevation")
+    base_scheme = landcover.scheme
+    detail_meta = None
+    if plan is not None:
+        base_file = None
+        if plan.inputs.landcover is None:  # a service's land cover: refine the prepared copy
+            base_file = folder / "base-landcover.tif"
+            _write_geotiff(base_file, landcover, "uint8", 255)
+        detail, detail_meta = refine_detail(campaign, site, plan, cache_dir, base_file)
+        lut = classes.lookup_table(str(base_scheme), CRF_SCHEME)
+        landcover = GeoRaster(data=lut[landcover.data], transform=landcover.transform,
+                              crs=landcover.crs, nodata=255, scheme=CRF_SCHEME)
+        _write_geotiff(folder / "detail.tif", detail, "uint8", 255)
     _write_geotiff(folder / "landcover.tif", landcover, "uint8", 255)
     _write_geotiff(folder / "elevation.tif", elevation, "float32", float("nan"))
     meta = {
@@ -217,6 +410,9 @@ def prepare_terrain(campaign: Campaign, cache_dir, *, site: SiteFrame | None = N
         "landcover_coverage": float((landcover.data[0] != 255).mean()),
         "elevation_coverage": float(np.isfinite(elevation.data[0]).mean()),
     }
+    if detail_meta is not None:
+        meta["base_landcover_scheme"] = base_scheme
+        meta["detail"] = detail_meta
     tmp = folder / "terrain.json.tmp"
     tmp.write_text(json.dumps(meta, indent=2))
     tmp.replace(folder / "terrain.json")
@@ -224,7 +420,10 @@ def prepare_terrain(campaign: Campaign, cache_dir, *, site: SiteFrame | None = N
 
 
 def load_prepared_terrain(folder):
-    """The :class:`~autoseg.terrain.SemanticTerrain` and metadata stored by :func:`prepare_terrain`."""
+    """The :class:`~autoseg.terrain.SemanticTerrain` and metadata stored by :func:`prepare_terrain`.
+
+    The detail layer (``detail.tif``) is loaded when ``terrain.json`` names one.
+    """
     import json
     from pathlib import Path
 
@@ -233,11 +432,15 @@ def load_prepared_terrain(folder):
     folder = Path(folder)
     meta = json.loads((folder / "terrain.json").read_text())
     rasters = {}
-    for kind in ("landcover", "elevation"):
+    kinds = ["landcover", "elevation"] + (["detail"] if meta.get("detail") else [])
+    for kind in kinds:
         with rasterio.open(folder / f"{kind}.tif") as ds:
             data = ds.read(1)
             rasters[kind] = GeoRaster(
                 data=data[None], transform=ds.transform, crs=meta["crs"], nodata=ds.nodata,
-                scheme=meta["landcover_scheme"] if kind == "landcover" else None,
+                scheme=meta["landcover_scheme"] if kind != "elevation" else None,
             )
-    return SemanticTerrain.from_rasters(rasters["landcover"], rasters["elevation"]), meta
+    terrain = SemanticTerrain.from_rasters(
+        rasters["landcover"], rasters["elevation"], rasters.get("detail")
+    )
+    return terrain, meta
