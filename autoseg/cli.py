@@ -56,6 +56,9 @@ def run(
     trajectory: Annotated[list[str] | None, typer.Option(help="only this trajectory (repeatable)")] = None,
     batch_size: Annotated[int, typer.Option(min=1, help="frames per Prefect task")] = 8,
     workers: Annotated[int, typer.Option(min=1, help="concurrent frame batches")] = 2,
+    dask: Annotated[
+        str | None, typer.Option(help="Dask scheduler address (tcp://host:8786) for frame batches")
+    ] = None,
     mlflow: Annotated[bool, typer.Option(help="log the run to MLflow")] = True,
     option: Annotated[
         list[str] | None, typer.Option("--option", help="refiner option KEY=VALUE (repeatable)")
@@ -84,7 +87,7 @@ def run(
             result = campaign_flow(
                 str(campaign), str(out), refiner=refiner.value, class_set=class_set.value,
                 trajectories=trajectory, batch_size=batch_size, workers=workers, track=mlflow,
-                refiner_options=refiner_options,
+                refiner_options=refiner_options, dask_address=dask,
             )
         except CampaignError as exc:
             _fail(str(exc))
@@ -180,7 +183,7 @@ def demo(
         typer.echo(f"generating the demo campaign in {campaign} ...")
         generate_campaign(campaign, seed=0, preset="demo")
     run(campaign, workdir / "out", refiner=refiner, class_set=ClassSetName.cm6, trajectory=None,
-        batch_size=8, workers=2, mlflow=True, option=None, verbose=False)
+        batch_size=8, workers=2, dask=None, mlflow=True, option=None, verbose=False)
 
 
 @app.command()

@@ -72,6 +72,7 @@ def campaign_flow(
     track: bool = True,
     refiner_options: dict | None = None,
     sources: dict | None = None,
+    dask_address: str | None = None,
 ) -> dict:
     """Label a field campaign's thermal frames and evaluate them against ground truth.
 
@@ -89,6 +90,8 @@ def campaign_flow(
             ``{"checkpoint": "/models/sam_vit_h_4b8939.pth"}`` for sam).
         sources: overrides of campaign.yaml's ``sources`` per layer, e.g. ``{"landcover":
             {"provider": "planetary-computer", "collection": "io-lulc-annual-v02"}}``.
+        dask_address: run frame batches on this Dask cluster (``tcp://host:8786``) instead of
+            local threads; workers must see the campaign, output and cache folders.
     """
     logger = get_run_logger()
     campaign_dir = str(campaign_root(campaign))
@@ -116,7 +119,12 @@ def campaign_flow(
         parent = tracking.start_run(experiment, f"{camp.config.name}-{refiner}-{class_set}",
                                     params=params, tags={"autoseg.level": "campaign"})
 
-    runner = ThreadPoolTaskRunner(max_workers=max(1, workers))
+    if dask_address:
+        from prefect_dask import DaskTaskRunner
+
+        runner = DaskTaskRunner(address=dask_address)
+    else:
+        runner = ThreadPoolTaskRunner(max_workers=max(1, workers))
     summaries = []
     status = "FAILED"
     try:
@@ -125,6 +133,7 @@ def campaign_flow(
                 trajectory_flow.with_options(task_runner=runner)(
                     campaign_dir, tid, str(out_dir), terrain_dir, settings_dict, fingerprint,
                     batch_size=batch_size, experiment=experiment if track else None, parent_run_id=parent,
+                    progress_per_batch=bool(dask_address),
                 )
             )
         result = report_campaign_task(str(out_dir), class_set, refiner, summaries)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from prefect import flow, get_run_logger
+from prefect.futures import as_completed
 
 from autoseg.layout import OutputLayout
 from tasks import runtime, tracking
@@ -26,8 +27,13 @@ def trajectory_flow(
     batch_size: int = 8,
     experiment: str | None = None,
     parent_run_id: str | None = None,
+    progress_per_batch: bool = False,
 ) -> dict:
-    """Label every frame of one trajectory (batches run on the flow's task runner)."""
+    """Label every frame of one trajectory (batches run on the flow's task runner).
+
+    With threads, progress is counted per frame inside the tasks; with a runner whose tasks run
+    in other processes (Dask), ``progress_per_batch`` counts each batch as it completes.
+    """
     logger = get_run_logger()
     camp = runtime.campaign(campaign_dir)
     traj = next(t for t in camp.trajectories if t.id == trajectory_id)
@@ -39,7 +45,16 @@ def trajectory_flow(
         label_batch_task.submit(campaign_dir, trajectory_id, chunk, out_dir, terrain_dir, settings, fingerprint)
         for chunk in batches([f.index for f in traj.frames], batch_size)
     ]
-    outcomes = [o for f in futures for o in f.result()]
+    order = {id(f): i for i, f in enumerate(futures)}
+    results: list[list[dict]] = [[] for _ in futures]
+    done = 0
+    for future in as_completed(futures):
+        batch = future.result()
+        done += len(batch)
+        if progress_per_batch:
+            runtime.Progress.advance(len(batch), f"{trajectory_id}: {done} frames")
+        results[order[id(future)]] = batch
+    outcomes = [o for batch in results for o in batch]  # in frames.csv order
     summary = report_trajectory_task(campaign_dir, trajectory_id, out_dir, settings["class_set"], outcomes, skipped)
     logger.info(
         "%s: %d done, %d failed, %d skipped%s", trajectory_id, summary["frames"]["done"],
