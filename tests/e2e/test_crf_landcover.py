@@ -1,0 +1,99 @@
+"""Land cover CRF refinement in the end-to-end pipeline (``refinement: {method: crf}``).
+
+The tiny generated campaign (NAIP-like 1 m RGB-NIR imagery in ``sources.imagery``) run through the
+real campaign flow: the refined raster becomes the terrain's detail layer, the projection uses it,
+and a rerun reuses the cached refinement.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+import rasterio
+
+from autoseg import classes
+from autoseg.campaign import load_campaign
+from autoseg.outputs import read_label_png
+from autoseg.site import load_prepared_terrain
+from autoseg.terrain import _nearest
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture()
+def crf_campaign(tiny_campaign, tmp_path, monkeypatch):
+    camp = tmp_path / "campaign"
+    shutil.copytree(tiny_campaign, camp)
+    with open(camp / "campaign.yaml", "a") as f:
+        f.write("\nrefinement: {method: crf, preset: rgbnir}\n")
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("AUTOSEG_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    return camp
+
+
+def test_refined_landcover_feeds_the_projection_and_is_cached(
+    prefect_harness, crf_campaign, tmp_path
+):
+    from flows.campaign import campaign_flow
+
+    out = tmp_path / "out"
+    result = campaign_flow(
+        str(crf_campaign), str(out), refiner="none", class_set="cm6", track=False
+    )
+    camp = load_campaign(crf_campaign)
+    assert result["frames"]["failed"] == 0
+    for traj in camp.trajectories:
+        for frame in traj.frames:
+            projected = read_label_png(out / traj.id / "projected" / f"{frame.stem}.png")
+            assert projected.shape == (camp.config.camera.height, camp.config.camera.width)
+            assert set(np.unique(projected)) <= set(classes.scheme("cm6").ids) | {255}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["projected"]["dataset_miou"] > 0.4
+
+    # run.json names the terrain; the terrain holds the refined detail layer
+    run = json.loads((out / "run.json").read_text())
+    folder = tmp_path / "cache" / "terrain"
+    terrain_dir = run["terrain"]
+    assert terrain_dir.startswith(str(folder))
+    meta = json.loads(open(f"{terrain_dir}/terrain.json").read())
+    assert meta["landcover_scheme"] == "crf7" and meta["base_landcover_scheme"] == "dynamic-world"
+    detail = meta["detail"]
+    assert detail["scheme"] == "crf7" and detail["preset"] == "rgbnir" and not detail["reused"]
+    assert detail["resolution_m"] == pytest.approx(1.0) and detail["coverage"] > 0.95
+    refined = detail["refined"]
+    assert refined.startswith(str(tmp_path / "cache" / "crf"))
+    with rasterio.open(refined) as ds:
+        assert ds.crs is not None and ds.count == 1 and ds.nodata == 255
+    terrain, _ = load_prepared_terrain(terrain_dir)
+    assert terrain.has_detail and terrain.detail.shape[0] > 500
+    # the CRF changed the land cover: detail differs from the (crf7) base under it somewhere
+    t = terrain.detail_transform
+    rows, cols = terrain.detail.shape
+    cc, rr = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
+    base = _nearest(terrain.landcover, terrain.landcover_transform, t.c + cc * t.a, t.f + rr * t.e)
+    valid = (terrain.detail != 255) & (base != 255)
+    changed = (terrain.detail[valid] != base[valid]).mean()
+    assert 0.005 < changed < 0.5, changed
+    # outside the detail footprint the base land cover answers (the far field is not unknown)
+    e, n = np.array([t.c - 300.0]), np.array([t.f + 300.0])
+    outside = terrain.sample_class(e, n)
+    assert outside[0] != 255
+    assert outside[0] == _nearest(terrain.landcover, terrain.landcover_transform, e, n)[0]
+
+    # rerun: same terrain, refined COG untouched
+    before = os.stat(refined).st_mtime_ns
+    again = campaign_flow(str(crf_campaign), str(out), refiner="none", class_set="cm6", track=False)
+    assert json.loads((out / "run.json").read_text())["terrain"] == terrain_dir
+    assert again["projected"]["dataset_miou"] == pytest.approx(result["projected"]["dataset_miou"])
+    # a new terrain (its folder gone, e.g. another render window) reuses the cached refinement
+    shutil.rmtree(terrain_dir)
+    campaign_flow(str(crf_campaign), str(tmp_path / "out2"), refiner="none", class_set="cm6",
+                  track=False)
+    meta2 = json.loads(open(f"{terrain_dir}/terrain.json").read())
+    assert meta2["detail"]["reused"] and meta2["detail"]["refined"] == refined
+    assert os.stat(refined).st_mtime_ns == before
