@@ -65,7 +65,8 @@ def main() -> None:
     _ = fine.known_detail
     t_known = time.perf_counter() - t0
 
-    camera = CameraModel(640, 512, 560.0, 560.0, 318.7, 257.2, (-0.28, 0.09, 0.0006, -0.0004, -0.01))
+    dist = (-0.28, 0.09, 0.0006, -0.0004, -0.01)
+    camera = CameraModel(640, 512, 560.0, 560.0, 318.7, 257.2, dist)
     mount = CameraMount(FORWARD_LOOKING_MOUNT_WXYZ)
     s = np.linspace(0, 1, a.frames)
     lat = lat0 + 0.02 * s
