@@ -314,7 +314,14 @@ class World:
                 xs, ys, vec["road"][sl], vec["building"][sl], vec["lot"][sl], transform.a
             )
             material[sl], out["dem"][sl], out["height"][sl], out["toff"][sl] = m, dem, height, toff
-        dsm = out["dem"] + out["height"] * crown_profile(material == TREES, transform.a)
+        # objects rise from the ground *inside* their footprint (their outermost pixels stay at
+        # the ground): every raised surface point then carries the object's class, and the 1 m
+        # staircase of a footprint stays a step on the ground instead of spikes on a wall
+        res = transform.a
+        height = out["height"] * crown_profile(material == TREES, res)
+        for m in (ROOF, SHRUB):
+            height *= inside_footprint(material == m, res)
+        dsm = out["dem"] + height
         return WorldLayers(material, out["dem"], dsm, out["toff"], transform, self.site.crs)
 
     def _rasterise_vectors(self, transform: Affine, shape: tuple[int, int]) -> dict[str, np.ndarray]:
@@ -460,14 +467,20 @@ class World:
         return toff
 
 
-def crown_profile(trees: np.ndarray, res: float, radius_m: float = 6.0) -> np.ndarray:
+def _edge_distance(mask: np.ndarray, res: float) -> np.ndarray:
+    """Distance (m) from each mask pixel centre to the nearest pixel centre outside the mask."""
+    return cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5) * np.float32(res)
+
+
+def crown_profile(trees: np.ndarray, res: float, radius_m: float = 4.0) -> np.ndarray:
     """Fraction of the stand height reached at each tree pixel: rounded crowns at stand edges.
 
-    A tree pixel at distance ``d`` from the nearest non-tree pixel centre gets
-    ``0.2 + 0.8 * sqrt(1 - (1 - t)^2)`` with ``t = (d - res / 2) / radius_m`` (clipped to 0..1): a
-    quarter ellipse from 20% of the height at the edge to the full height ``radius_m`` inside,
-    instead of a vertical wall (which a render mesh coarser than the raster samples as spikes).
-    Non-tree pixels get 1.
+    A tree pixel at distance ``d`` from the nearest non-tree pixel centre gets ``smoothstep(t)``
+    with ``t = (d - res) / radius_m`` (clipped to 0..1): the outermost tree pixels stay at the
+    ground and the crown rises with a rounded flank to the stand height ``radius_m`` further
+    in. With a wall at the mask edge, the 1 m staircase of the tree mask, seen on the wall by
+    an oblique camera, renders as vertical spikes ("curtains") in the truth labels and frames;
+    rising inside the mask, every raised surface point is a tree point. Non-tree pixels get 1.
 
     Args:
         trees: boolean tree mask ``(rows, cols)``.
@@ -476,10 +489,15 @@ def crown_profile(trees: np.ndarray, res: float, radius_m: float = 6.0) -> np.nd
     """
     if not trees.any():
         return np.ones(trees.shape, np.float32)
-    d = cv2.distanceTransform(trees.astype(np.uint8), cv2.DIST_L2, 5) * np.float32(res)
-    t = np.clip((d - 0.5 * res) / radius_m, 0.0, 1.0)
-    profile = 0.2 + 0.8 * np.sqrt(1.0 - (1.0 - t) ** 2)
-    return np.where(trees, profile, 1.0).astype(np.float32)
+    t = np.clip((_edge_distance(trees, res) - res) / radius_m, 0.0, 1.0)
+    return np.where(trees, t * t * (3.0 - 2.0 * t), 1.0).astype(np.float32)
+
+
+def inside_footprint(mask: np.ndarray, res: float) -> np.ndarray:
+    """0 on the outermost pixels of ``mask``, 1 elsewhere: walls rise inside the footprint."""
+    if not mask.any():
+        return np.ones(mask.shape, np.float32)
+    return np.where(mask & (_edge_distance(mask, res) <= 1.01 * res), 0.0, 1.0).astype(np.float32)
 
 
 # Texture amplitude (K) per material and mean temperature (deg C) on a clear evening just after

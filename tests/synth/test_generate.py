@@ -176,3 +176,42 @@ def test_bad_preset_is_a_clear_error(tmp_path):
         generate_campaign(tmp_path, preset="huge")
     with pytest.raises(ValueError, match="altitude_mode"):
         generate_campaign(tmp_path, preset="tiny", altitude_mode="baro")
+
+
+def _dem_sampler(path: Path):
+    """Bilinear ``height(lat, lon)`` of a DEM GeoTIFF in any CRS (what the pipeline's DEM gives)."""
+    from pyproj import Transformer
+
+    src = rasterio.open(path)
+    dem = src.read(1).astype(np.float64)
+    to_dem = Transformer.from_crs(4326, src.crs, always_xy=True)
+    inv = ~src.transform
+
+    def height(lat: float, lon: float) -> float:
+        x, y = to_dem.transform(lon, lat)
+        col, row = inv @ (x, y)
+        c, r = col - 0.5, row - 0.5
+        c0, r0 = int(np.floor(c)), int(np.floor(r))
+        fc, fr = c - c0, r - r0
+        w = dem[r0 : r0 + 2, c0 : c0 + 2]
+        return float((w[0, 0] * (1 - fc) + w[0, 1] * fc) * (1 - fr) + (w[1, 0] * (1 - fc) + w[1, 1] * fc) * fr)
+
+    return height
+
+
+def test_above_takeoff_altitude_mode(tmp_path, tiny):
+    root, _ = tiny
+    generate_campaign(tmp_path, seed=0, preset="tiny", altitude_mode="above_takeoff")
+    rel, ortho = load_campaign(tmp_path), load_campaign(root)
+    assert rel.config.poses.altitude == "above_takeoff" and ortho.config.poses.altitude == "orthometric"
+    (t_rel,), (t_ortho,) = rel.trajectories, ortho.trajectories
+    alt = pd.read_csv(t_rel.root / "poses.csv")["alt"]
+    assert abs(alt.iloc[0]) < 150 and (pd.read_csv(t_ortho.root / "poses.csv")["alt"] - alt).min() > 140
+    dem = _dem_sampler(tmp_path / "rasters/dem_3m.tif")
+    h_rel = np.array([p.height for p in t_rel.frame_poses(t_rel.frames, "above_takeoff", dem_height=dem)])
+    h_ortho = np.array([p.height for p in t_ortho.frame_poses(t_ortho.frames, "orthometric")])
+    diff = h_rel - h_ortho
+    print(f"above_takeoff - orthometric frame heights: {diff.mean():+.3f} m (std {diff.std():.1e})")
+    # one take-off offset for all frames, within the DEM's error (0.15 m RMS) and 3 m sampling
+    assert np.ptp(diff) < 2e-3
+    assert abs(diff.mean()) < 0.75
