@@ -78,12 +78,16 @@ def flight_plans(world: World, n: int) -> list[flight.FlightPlan]:
         # across the river: about 26 degrees down, the horizon near the top rows
         flight.FlightPlan("t02_across_river", point(60.0, -bank - 180), az + 90.0, 7.0, 80.0, -6.0),
         # fast, low transit over the town and fields: about 32 degrees down, mostly ground
-        flight.FlightPlan("t03_town_fields", point(300.0, bank + 320), az - 140.0, 11.0, 45.0, -12.0),
+        flight.FlightPlan(
+            "t03_town_fields", point(300.0, bank + 320), az - 140.0, 11.0, 45.0, -12.0
+        ),
     ]
     return plans[:n]
 
 
-def _grid(centre: tuple[float, float], half: float, res: float, origin: tuple[float, float], align: float):
+def _grid(
+    centre: tuple[float, float], half: float, res: float, origin: tuple[float, float], align: float
+):
     e = np.floor((origin[0] + centre[0] - half) / align) * align
     n = np.ceil((origin[1] + centre[1] + half) / align) * align
     size = int(round(np.ceil(2 * half / align) * align / res))
@@ -145,9 +149,12 @@ def generate_campaign(
     for i, plan in enumerate(plans):
         t = np.arange(-1.0, duration + 1.0 + 1e-9, 1.0 / p.pose_rate_hz)
         track = np.asarray(plan.start) + plan.speed_mps * np.outer(
-            [0, duration], [np.sin(np.deg2rad(plan.heading_deg)), np.cos(np.deg2rad(plan.heading_deg))]
+            [0, duration],
+            [np.sin(np.deg2rad(plan.heading_deg)), np.cos(np.deg2rad(plan.heading_deg))],
         )
-        ground = world.ground(np.linspace(track[0, 0], track[1, 0], 20), np.linspace(track[0, 1], track[1, 1], 20))
+        ground = world.ground(
+            np.linspace(track[0, 0], track[1, 0], 20), np.linspace(track[0, 1], track[1, 1], 20)
+        )
         altitude = max(float(ground[0]) + plan.agl_m, float(ground.max()) + 35.0)
         legs.append(flight.true_states(plan, t, altitude, gamma, phase=1.3 * i + 0.4 * seed))
     xy = np.concatenate([leg.xy for leg in legs])
@@ -163,7 +170,9 @@ def generate_campaign(
 
     # frames: true poses -> truth render; noisy poses -> poses.csv
     camera = flight.camera_model(p.width, p.height)
-    near = _Truth(SemanticTerrain(fine.material, fine_t, fine.dsm, fine_t, str(crs)), fine.thermal_offset)
+    near = _Truth(
+        SemanticTerrain(fine.material, fine_t, fine.dsm, fine_t, str(crs)), fine.thermal_offset
+    )
     far = _Truth(SemanticTerrain(coarse.material, coarse_t, coarse.dsm, coarse_t, str(crs)),
                  coarse.thermal_offset)  # fmt: skip
     # the truth mesh window: the farthest 1 m truth point from any camera (beyond: the far render)
@@ -182,13 +191,17 @@ def generate_campaign(
                     near, far, lut, sky_cm6, rng_traj[i], altitude_mode, time_offset_s,
                 )
             )  # fmt: skip
-    config = _campaign_yaml(world, camera, plans, files, seed, preset, p, altitude_mode, time_offset_s)
+    config = _campaign_yaml(
+        world, camera, plans, files, seed, preset, p, altitude_mode, time_offset_s
+    )
     path = out / "campaign.yaml"
     write_bytes(path, config.encode())
     return path
 
 
-def _evaluate(world: World, extent_m: float, transform: Affine, shape: tuple[int, int]) -> WorldLayers:
+def _evaluate(
+    world: World, extent_m: float, transform: Affine, shape: tuple[int, int]
+) -> WorldLayers:
     """``world.evaluate`` with a small in-process cache (the same seed and grid: the same layers).
 
     Tests and benchmarks generate the same campaign several times (other altitude modes, time
@@ -234,13 +247,28 @@ def _write_rasters(folder: Path, world: World, fine: WorldLayers, coarse: WorldL
         files[name.split(".")[0]] = f"rasters/{name}"
 
     put("truth_landcover_1m.tif", fine.dw, fine.transform, crs, 255)
-    put("truth_landcover_1m_crf7.tif", classes.map_labels(fine.dw, "dynamic-world", "crf7"), fine.transform, crs, 255)
+    put(
+        "truth_landcover_1m_crf7.tif",
+        classes.map_labels(fine.dw, "dynamic-world", "crf7"),
+        fine.transform,
+        crs,
+        255,
+    )
     put("truth_dem_1m.tif", fine.dem, fine.transform, crs, -9999.0)
     put("truth_dsm_1m.tif", fine.dsm, fine.transform, crs, -9999.0)
-    put("naip_1m.tif", rasters.naip(fine, seed), fine.transform, crs, None, ("red", "green", "blue", "nir"))
+    put(
+        "naip_1m.tif",
+        rasters.naip(fine, seed),
+        fine.transform,
+        crs,
+        None,
+        ("red", "green", "blue", "nir"),
+    )
     angle = rng.uniform(0, 2 * np.pi)
     mis = float(rng.uniform(3.0, 6.0))
-    label, prob, dw_t = rasters.dynamic_world(coarse, seed, (mis * np.cos(angle), mis * np.sin(angle)))
+    label, prob, dw_t = rasters.dynamic_world(
+        coarse, seed, (mis * np.cos(angle), mis * np.sin(angle))
+    )
     deg = (10.0 / 111_320.0 / np.cos(np.deg2rad(world.site.lat)), 10.0 / 110_950.0)
     lab4326, t4326 = rasters.warp(label, dw_t, crs, 4326, deg, rasters.Resampling.nearest, 255)
     put("landcover_dw_10m.tif", lab4326[0], t4326, 4326, 255, ("label",))
@@ -250,8 +278,10 @@ def _write_rasters(folder: Path, world: World, fine: WorldLayers, coarse: WorldL
     # 3DEP-like bare earth: the truth DEM plus a little smooth error, 3 m in CONUS Albers
     err = rasters.gaussian_filter(rng.normal(0, 1, coarse.dem.shape), 10.0 / coarse.transform.a)
     err *= 0.15 / max(float(err.std()), 1e-9)  # 0.15 m RMS, correlated over about 10 m
-    dem, dem_t = rasters.warp((coarse.dem + err).astype(np.float32), coarse.transform, crs, 5070, 3.0,
-                              rasters.Resampling.cubic, -9999.0)  # fmt: skip
+    dem, dem_t = rasters.warp(
+        (coarse.dem + err).astype(np.float32), coarse.transform, crs, 5070, 3.0,
+        rasters.Resampling.cubic, -9999.0,
+    )  # fmt: skip
     put("dem_3m.tif", dem[0], dem_t, 5070, -9999.0)
     files["misregistration_m"] = round(mis, 2)  # type: ignore[assignment]
     return files
@@ -276,7 +306,12 @@ def _write_trajectory(folder, world, frame_map, camera, plan, leg, p, near, far,
     pose_rows = np.column_stack([t0 + noisy.t, lat, lon, alt, noisy.q_ned_body])
     buf = io.StringIO()
     buf.write("timestamp,lat,lon,alt,qw,qx,qy,qz\n")
-    np.savetxt(buf, pose_rows, fmt=["%.4f", "%.9f", "%.9f", "%.3f", "%.9f", "%.9f", "%.9f", "%.9f"], delimiter=",")
+    np.savetxt(
+        buf,
+        pose_rows,
+        fmt=["%.4f", "%.9f", "%.9f", "%.3f", "%.9f", "%.9f", "%.9f", "%.9f"],
+        delimiter=",",
+    )
     write_bytes(folder / "poses.csv", buf.getvalue().encode())
     cam = thermal.ThermalCamera((camera.height, camera.width), rng)
     rays = camera.pixel_rays().reshape(-1, 3)
@@ -334,7 +369,9 @@ def _render_truth(camera, pose, near: _Truth, far: _Truth,
     return material, depth, residual.reshape(material.shape)
 
 
-def _campaign_yaml(world, camera, plans, files, seed, preset, p, altitude_mode, time_offset_s) -> str:
+def _campaign_yaml(
+    world, camera, plans, files, seed, preset, p, altitude_mode, time_offset_s
+) -> str:
     mount = flight.camera_mount(flight.MOUNT_PITCH_DEG)
     poses: dict = {"attitude": "body_to_ned", "altitude": altitude_mode}
     if altitude_mode == "ellipsoid":
@@ -354,7 +391,9 @@ def _campaign_yaml(world, camera, plans, files, seed, preset, p, altitude_mode, 
         },
         "poses": poses,
         "sources": {
-            "landcover": {"provider": "local", "path": files["landcover_dw_10m"], "scheme": "dynamic-world"},
+            "landcover": {
+                "provider": "local", "path": files["landcover_dw_10m"], "scheme": "dynamic-world",
+            },
             "elevation": {"provider": "local", "path": files["dem_3m"]},
             "imagery": {"provider": "local", "path": files["naip_1m"]},
         },
@@ -363,13 +402,16 @@ def _campaign_yaml(world, camera, plans, files, seed, preset, p, altitude_mode, 
             "generator": "autoseg.synth",
             "seed": int(seed),
             "preset": preset,
-            "site": {"name": world.site.name, "lat": float(world.site.lat), "lon": float(world.site.lon),
-                     "utm_epsg": world.site.utm_epsg, "geoid_height_m": world.site.geoid_height_m},
+            "site": {
+                "name": world.site.name, "lat": float(world.site.lat), "lon": float(world.site.lon),
+                "utm_epsg": world.site.utm_epsg, "geoid_height_m": world.site.geoid_height_m,
+            },
             "frame_rate_hz": p.fps,
             "pose_rate_hz": p.pose_rate_hz,
             "trajectories": [
-                {"id": pl.name, "heading_deg": round(float(pl.heading_deg) % 360, 2), "speed_mps": pl.speed_mps,
-                 "agl_m": pl.agl_m, "body_pitch_deg": pl.cruise_pitch_deg}
+                {"id": pl.name, "heading_deg": round(float(pl.heading_deg) % 360, 2),
+                 "speed_mps": pl.speed_mps, "agl_m": pl.agl_m,
+                 "body_pitch_deg": pl.cruise_pitch_deg}
                 for pl in plans
             ],
             "dw_misregistration_m": files["misregistration_m"],

@@ -96,7 +96,7 @@ def true_states(plan: FlightPlan, t: np.ndarray, altitude: float, convergence_ra
 
 
 def _ou(rng: np.random.Generator, n: int, dt: float, sigma: np.ndarray, tau: float) -> np.ndarray:
-    """Ornstein-Uhlenbeck samples ``(n, len(sigma))`` with stationary std ``sigma``, time ``tau``."""
+    """Ornstein-Uhlenbeck samples ``(n, len(sigma))``: stationary std ``sigma``, time ``tau``."""
     a = np.exp(-dt / tau)
     w = rng.normal(size=(n, len(sigma))) * sigma * np.sqrt(1 - a * a)
     w[0] = rng.normal(size=len(sigma)) * sigma
@@ -113,7 +113,9 @@ def ekf_log(states: VehicleStates, rng: np.random.Generator) -> VehicleStates:
     n = len(states.t)
     dt = float(np.median(np.diff(states.t))) if n > 1 else 0.04
     pos = _ou(rng, n, dt, np.array([0.8, 0.8, 1.2]), 30.0) + rng.normal(0, 0.1, (n, 3))
-    att = _ou(rng, n, dt, np.deg2rad([0.4, 0.4, 0.9]), 20.0) + rng.normal(0, np.deg2rad(0.05), (n, 3))
+    att = _ou(rng, n, dt, np.deg2rad([0.4, 0.4, 0.9]), 20.0) + rng.normal(
+        0, np.deg2rad(0.05), (n, 3)
+    )
     half = att / 2
     angle = np.linalg.norm(half, axis=1, keepdims=True)
     dq = np.concatenate([np.cos(angle), np.sinc(angle / np.pi) * half], axis=1)
@@ -123,7 +125,9 @@ def ekf_log(states: VehicleStates, rng: np.random.Generator) -> VehicleStates:
     return VehicleStates(states.t, states.xy + pos[:, :2], states.height + pos[:, 2], q)
 
 
-def to_geographic(frame: MapFrame, origin: tuple[float, float], xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def to_geographic(
+    frame: MapFrame, origin: tuple[float, float], xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """WGS84 ``(lat, lon)`` of local xy (UTM metres relative to ``origin``)."""
     lat, lon = frame.to_geographic(xy[:, 0] + origin[0], xy[:, 1] + origin[1])
     return np.asarray(lat), np.asarray(lon)

@@ -1,5 +1,6 @@
-"""The satellite / aerial view of a synth world: Dynamic-World-like 10 m land cover, a 3 m DEM,
-NAIP-like 1 m RGB-NIR imagery, and GeoTIFF writing (tiled, deflate, atomic).
+"""The satellite / aerial view of a synth world, and GeoTIFF writing (tiled, deflate, atomic).
+
+Dynamic-World-like 10 m land cover, a 3 m DEM, NAIP-like 1 m RGB-NIR imagery.
 
 Errors put into the 10 m land cover, as a real 10 m product has them:
 
@@ -53,9 +54,10 @@ def write_geotiff(
     os.close(fd)
     try:
         with rasterio.open(
-            tmp, "w", driver="GTiff", width=data.shape[2], height=data.shape[1], count=data.shape[0],
-            dtype=data.dtype, crs=CRS.from_user_input(crs), transform=transform, nodata=nodata,
-            tiled=True, blockxsize=256, blockysize=256, compress="deflate", zlevel=1, predictor=predictor,
+            tmp, "w", driver="GTiff", width=data.shape[2], height=data.shape[1],
+            count=data.shape[0], dtype=data.dtype, crs=CRS.from_user_input(crs),
+            transform=transform, nodata=nodata, tiled=True, blockxsize=256, blockysize=256,
+            compress="deflate", zlevel=1, predictor=predictor,
             interleave="band" if data.shape[0] > 1 else "pixel",
         ) as dst:  # fmt: skip
             dst.write(data)

@@ -4,10 +4,10 @@ The truth is rendered with the *material* ids as the land cover, and each pixel'
 temperature residual (texture, roof offsets, shade, moisture; float kelvin, see
 :meth:`~autoseg.synth.world.World.evaluate`) is sampled bilinearly at the pixel's surface point
 (from the rendered depth), so the texture stays put on the ground from frame to frame and has no
-quantisation steps. This module turns materials and residuals into temperatures, adds sky (cold, smooth,
-colder upwards), atmospheric path (towards air temperature with distance), then the camera: optical
-blur, vignetting, a per-trajectory column pattern, temporal noise and a slow gain and offset
-drift, to counts (about 55 counts per kelvin around 8000).
+quantisation steps. This module turns materials and residuals into temperatures, adds sky (cold,
+smooth, colder upwards), atmospheric path (towards air temperature with distance), then the camera:
+optical blur, vignetting, a per-trajectory column pattern, temporal noise and a slow gain and
+offset drift, to counts (about 55 counts per kelvin around 8000).
 """
 
 from __future__ import annotations
@@ -59,7 +59,9 @@ class ThermalCamera:
         """
         material = np.asarray(material)
         surface = material < SKY
-        temp = MEAN_TEMPERATURE_C[np.where(surface, material, 0)] + np.where(surface, residual_k, 0.0)
+        temp = MEAN_TEMPERATURE_C[np.where(surface, material, 0)] + np.where(
+            surface, residual_k, 0.0
+        )
         tau = np.exp(-np.maximum(depth_m, 0.0) / 2500.0)
         temp = AIR_C + (temp - AIR_C) * tau
         sky_t = SKY_HORIZON_C + (SKY_ZENITH_C - SKY_HORIZON_C) * np.clip(ray_up, 0.0, 1.0)

@@ -38,12 +38,22 @@ MATERIAL_TO_DW = np.array([0, 1, 2, 3, 4, 5, 6, 7, 6, 6, 7], dtype=np.uint8)
 
 
 def _noise(
-    x: np.ndarray, y: np.ndarray, wavelength: float, seed: int, octaves: int = 4,
+    x: np.ndarray,
+    y: np.ndarray,
+    wavelength: float,
+    seed: int,
+    octaves: int = 4,
     min_wavelength: float = 0.0,
 ) -> np.ndarray:
     """:func:`~autoseg.synth.noise.fbm` at points, or its fast grid form on ``(1, W) x (H, 1)``."""
     x, y = np.asarray(x), np.asarray(y)
-    if x.ndim == 2 and y.ndim == 2 and x.shape[0] == 1 and y.shape[1] == 1 and min(x.size, y.size) > 1:
+    if (
+        x.ndim == 2
+        and y.ndim == 2
+        and x.shape[0] == 1
+        and y.shape[1] == 1
+        and min(x.size, y.size) > 1
+    ):
         return fbm_grid(x[0], y[:, 0], wavelength, seed, octaves, min_wavelength=min_wavelength)
     return fbm(x, y, wavelength, seed, octaves=octaves, min_wavelength=min_wavelength)
 
@@ -104,7 +114,9 @@ class WorldLayers:
     material: np.ndarray  # uint8 material ids
     dem: np.ndarray  # float32 bare-earth orthometric height (water: its surface)
     dsm: np.ndarray  # float32 surface height (dem + trees, shrubs, buildings)
-    thermal_offset: np.ndarray  # float32 K, world-tied temperature residual around the material mean
+    thermal_offset: (
+        np.ndarray
+    )  # float32 K, world-tied temperature residual around the material mean
     transform: Affine
     crs: CRS
 
@@ -129,7 +141,9 @@ class World:
     parcel_angle: float
     parcel_size: tuple[float, float]
     town: tuple[float, float, float, float]  # s0, s1, t0, t1 in river coordinates
-    roads: list[tuple[np.ndarray, float, int]] = field(default_factory=list)  # (xy local, width, material)
+    roads: list[tuple[np.ndarray, float, int]] = field(
+        default_factory=list
+    )  # (xy local, width, material)
     buildings: list[Building] = field(default_factory=list)
     lots: list[np.ndarray] = field(default_factory=list)  # parking lot polygons, local xy
     ponds: list[tuple[float, float, float]] = field(default_factory=list)
@@ -179,7 +193,9 @@ class World:
         s = np.arange(-half, half, 40.0)
         bank = self.river_width / 2
         for side in (1, -1):  # a valley road on each side, on the floodplain
-            self.roads.append((self._river_point(s, side * (bank + 0.55 * self.floodplain)), 8.0, ROAD))
+            self.roads.append(
+                (self._river_point(s, side * (bank + 0.55 * self.floodplain)), 8.0, ROAD)
+            )
         # cross roads from the valley roads up the bluffs, with a wandering heading
         for side in (1, -1):
             for s0 in np.arange(-half + rng.uniform(300, 900), half, rng.uniform(1300, 1800)):
@@ -223,7 +239,14 @@ class World:
                 off = width / 2 + rng.uniform(8, 16) + depth / 2
                 nrm = np.array([-np.sin(angle), np.cos(angle)]) * side
                 c = p + nrm * off
-                b = Building(c[0], c[1], length, depth, angle, rng.uniform(4, 7) if not big else rng.uniform(6, 10))
+                b = Building(
+                    c[0],
+                    c[1],
+                    length,
+                    depth,
+                    angle,
+                    rng.uniform(4, 7) if not big else rng.uniform(6, 10),
+                )
                 if self.is_water(np.array([c[0]]), np.array([c[1]]))[0]:
                     continue
                 self.buildings.append(b)
@@ -238,7 +261,9 @@ class World:
         for _ in range(int(extent_m * extent_m / 4e6)):
             x, y = rng.uniform(-extent_m / 2, extent_m / 2, 2)
             s, t = self.river_coords(np.array([x]), np.array([y]))
-            if abs(t[0]) > self.river_width / 2 + self.floodplain + 700:  # farm ponds on the uplands
+            if (
+                abs(t[0]) > self.river_width / 2 + self.floodplain + 700
+            ):  # farm ponds on the uplands
                 self.ponds.append((x, y, rng.uniform(18, 45)))
 
     # --- geometry of the river and valley ------------------------------------------------------
@@ -261,7 +286,9 @@ class World:
     def _bank(self, x: np.ndarray, y: np.ndarray, mw: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """``(s, distance beyond the bank)``: negative in the river, positive on land."""
         s, d = self.river_coords(x, y)
-        half = self.river_width / 2 + 6.0 * _noise(x, y, 90.0, self.seed + 11, octaves=3, min_wavelength=mw)
+        half = self.river_width / 2 + 6.0 * _noise(
+            x, y, 90.0, self.seed + 11, octaves=3, min_wavelength=mw
+        )
         return s, np.abs(d) - half
 
     def is_water(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -277,17 +304,27 @@ class World:
         s, dist = self._bank(x, y)
         return self._ground(x, y, s, dist)
 
-    def _ground(self, x: np.ndarray, y: np.ndarray, s: np.ndarray, dist: np.ndarray, mw: float = 0.0) -> np.ndarray:
+    def _ground(
+        self, x: np.ndarray, y: np.ndarray, s: np.ndarray, dist: np.ndarray, mw: float = 0.0
+    ) -> np.ndarray:
         level = self.site.river_level_m - 2e-4 * s
-        fp = self.floodplain * (1 + 0.25 * _noise(x, y, 2000.0, self.seed + 3, octaves=2, min_wavelength=mw))
+        fp = self.floodplain * (
+            1 + 0.25 * _noise(x, y, 2000.0, self.seed + 3, octaves=2, min_wavelength=mw)
+        )
         bluff = smoothstep(fp, fp + 450.0, dist)
         hills = 18.0 * _noise(x, y, 1400.0, self.seed + 5, octaves=5, min_wavelength=mw)
         z = level + 2.2 * smoothstep(0.0, 25.0, dist) + self.bluff_height * bluff
-        z = z + hills * (0.12 + 0.88 * bluff) + 0.6 * _noise(x, y, 60.0, self.seed + 6, octaves=2, min_wavelength=mw)
+        z = (
+            z
+            + hills * (0.12 + 0.88 * bluff)
+            + 0.6 * _noise(x, y, 60.0, self.seed + 6, octaves=2, min_wavelength=mw)
+        )
         return np.where(dist < 0, level, z)
 
     # --- rasterisation -----------------------------------------------------------------------
-    def evaluate(self, transform: Affine, shape: tuple[int, int], block_rows: int = 512) -> WorldLayers:
+    def evaluate(
+        self, transform: Affine, shape: tuple[int, int], block_rows: int = 512
+    ) -> WorldLayers:
         """Rasterise the world on a north-up UTM grid of the site's zone.
 
         Args:
@@ -324,7 +361,9 @@ class World:
         dsm = out["dem"] + height
         return WorldLayers(material, out["dem"], dsm, out["toff"], transform, self.site.crs)
 
-    def _rasterise_vectors(self, transform: Affine, shape: tuple[int, int]) -> dict[str, np.ndarray]:
+    def _rasterise_vectors(
+        self, transform: Affine, shape: tuple[int, int]
+    ) -> dict[str, np.ndarray]:
         e0, n0 = self.origin
         rows, cols = shape
         bounds = shapely.box(
@@ -348,10 +387,14 @@ class World:
         return {"road": road, "building": building, "lot": lot}
 
     @staticmethod
-    def _burn(shapes: list, transform: Affine, shape: tuple[int, int], dtype=np.uint8) -> np.ndarray:
+    def _burn(
+        shapes: list, transform: Affine, shape: tuple[int, int], dtype=np.uint8
+    ) -> np.ndarray:
         if not shapes:
             return np.zeros(shape, dtype)
-        return rasterio.features.rasterize(shapes, out_shape=shape, transform=transform, fill=0, dtype=dtype)
+        return rasterio.features.rasterize(
+            shapes, out_shape=shape, transform=transform, fill=0, dtype=dtype
+        )
 
     def _evaluate_block(self, xs, ys, road, building, lot, res):
         seed = self.seed
@@ -360,7 +403,9 @@ class World:
         s, dist = self._bank(xs, ys, mw)
         dem = self._ground(xs, ys, s, dist, mw)
         fp = self.floodplain
-        bluff = smoothstep(fp - 50.0, fp + 250.0, dist) * (1 - smoothstep(fp + 500.0, fp + 900.0, dist))
+        bluff = smoothstep(fp - 50.0, fp + 250.0, dist) * (
+            1 - smoothstep(fp + 500.0, fp + 900.0, dist)
+        )
 
         # fields: a rotated parcel grid, each parcel one crop / pasture / plowed / scrub / woodlot
         ca, sa = np.cos(self.parcel_angle), np.sin(self.parcel_angle)
@@ -385,8 +430,11 @@ class World:
         # town: lawns with yard trees
         s0, s1, t0, t1 = self.town
         _, dsigned = self.river_coords(xs, ys)
-        in_town = (s >= s0) & (s <= s1) & (dsigned - self.river_width / 2 >= t0 - 40) & (
-            dsigned - self.river_width / 2 <= t1 + 60
+        in_town = (
+            (s >= s0)
+            & (s <= s1)
+            & (dsigned - self.river_width / 2 >= t0 - 40)
+            & (dsigned - self.river_width / 2 <= t1 + 60)
         )
         material[in_town] = GRASS
         yard = _noise(xs, ys, 22.0, seed + 41, octaves=2, min_wavelength=mw)
@@ -422,7 +470,9 @@ class World:
         toff = self._thermal_offset(xs, ys, material, building, res, mw)
         return material, dem.astype(np.float32), height.astype(np.float32), toff.astype(np.float32)
 
-    def _paint_ponds(self, xs: np.ndarray, ys: np.ndarray, material: np.ndarray, dem: np.ndarray) -> None:
+    def _paint_ponds(
+        self, xs: np.ndarray, ys: np.ndarray, material: np.ndarray, dem: np.ndarray
+    ) -> None:
         """Paint ponds (water, flat surface 0.5 m below the rim) into a block, in place."""
         x1, y1 = xs[0], ys[:, 0]
         for px, py, r in self.ponds:

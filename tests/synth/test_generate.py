@@ -41,8 +41,12 @@ def test_deterministic_for_a_seed(tiny, tmp_path):
     assert _digest(tmp_path) == _digest(root)
     other = tmp_path / "seed1"
     generate_campaign(other, seed=1, preset="tiny", frames=1)
-    a = cv2.imread(str(root / "trajectories/t01_along_river/labels/000000.png"), cv2.IMREAD_UNCHANGED)
-    b = cv2.imread(str(other / "trajectories/t01_along_river/labels/000000.png"), cv2.IMREAD_UNCHANGED)
+    a = cv2.imread(
+        str(root / "trajectories/t01_along_river/labels/000000.png"), cv2.IMREAD_UNCHANGED
+    )
+    b = cv2.imread(
+        str(other / "trajectories/t01_along_river/labels/000000.png"), cv2.IMREAD_UNCHANGED
+    )
     assert (a != b).mean() > 0.05
 
 
@@ -115,7 +119,10 @@ def test_rasters_readable_with_crs(tiny):
         dem = src.read(1, masked=True)
         assert abs(src.res[0] - 3.0) < 1e-9
     assert 140 < dem.min() and dem.max() < 320  # a river valley in Kentucky, metres
-    with rasterio.open(root / "rasters/truth_dsm_1m.tif") as a, rasterio.open(root / "rasters/truth_dem_1m.tif") as b:
+    with (
+        rasterio.open(root / "rasters/truth_dsm_1m.tif") as a,
+        rasterio.open(root / "rasters/truth_dem_1m.tif") as b,
+    ):
         height = a.read(1) - b.read(1)
     assert height.min() >= 0 and np.percentile(height, 99) > 10  # trees and roofs stand up
 
@@ -136,13 +143,17 @@ def test_10m_landcover_differs_from_truth_realistically(tiny):
         truth = t.read(1)
         dw = np.full_like(truth, 255)
         with rasterio.open(root / "rasters/landcover_dw_10m.tif") as s:
-            reproject(s.read(1), dw, src_transform=s.transform, src_crs=s.crs, dst_transform=t.transform,
-                      dst_crs=t.crs, resampling=Resampling.nearest, src_nodata=255, dst_nodata=255)  # fmt: skip
+            reproject(
+                s.read(1), dw, src_transform=s.transform, src_crs=s.crs,
+                dst_transform=t.transform, dst_crs=t.crs, resampling=Resampling.nearest,
+                src_nodata=255, dst_nodata=255,
+            )  # fmt: skip
     valid = dw != 255
     assert valid.mean() > 0.99
     dw9 = (dw != truth)[valid].mean()
     cm6 = (
-        classes.map_labels(dw, "dynamic-world", "cm6") != classes.map_labels(truth, "dynamic-world", "cm6")
+        classes.map_labels(dw, "dynamic-world", "cm6")
+        != classes.map_labels(truth, "dynamic-world", "cm6")
     )[valid].mean()
     print(f"10 m vs 1 m truth disagreement: {dw9:.3f} (Dynamic World classes), {cm6:.3f} (CM-6)")
     assert 0.12 < dw9 < 0.45
@@ -194,7 +205,10 @@ def _dem_sampler(path: Path):
         c0, r0 = int(np.floor(c)), int(np.floor(r))
         fc, fr = c - c0, r - r0
         w = dem[r0 : r0 + 2, c0 : c0 + 2]
-        return float((w[0, 0] * (1 - fc) + w[0, 1] * fc) * (1 - fr) + (w[1, 0] * (1 - fc) + w[1, 1] * fc) * fr)
+        return float(
+            (w[0, 0] * (1 - fc) + w[0, 1] * fc) * (1 - fr)
+            + (w[1, 0] * (1 - fc) + w[1, 1] * fc) * fr
+        )
 
     return height
 
@@ -203,12 +217,20 @@ def test_above_takeoff_altitude_mode(tmp_path, tiny):
     root, _ = tiny
     generate_campaign(tmp_path, seed=0, preset="tiny", altitude_mode="above_takeoff")
     rel, ortho = load_campaign(tmp_path), load_campaign(root)
-    assert rel.config.poses.altitude == "above_takeoff" and ortho.config.poses.altitude == "orthometric"
+    assert (
+        rel.config.poses.altitude == "above_takeoff"
+        and ortho.config.poses.altitude == "orthometric"
+    )
     (t_rel,), (t_ortho,) = rel.trajectories, ortho.trajectories
     alt = pd.read_csv(t_rel.root / "poses.csv")["alt"]
-    assert abs(alt.iloc[0]) < 150 and (pd.read_csv(t_ortho.root / "poses.csv")["alt"] - alt).min() > 140
+    assert (
+        abs(alt.iloc[0]) < 150
+        and (pd.read_csv(t_ortho.root / "poses.csv")["alt"] - alt).min() > 140
+    )
     dem = _dem_sampler(tmp_path / "rasters/dem_3m.tif")
-    h_rel = np.array([p.height for p in t_rel.frame_poses(t_rel.frames, "above_takeoff", dem_height=dem)])
+    h_rel = np.array(
+        [p.height for p in t_rel.frame_poses(t_rel.frames, "above_takeoff", dem_height=dem)]
+    )
     h_ortho = np.array([p.height for p in t_ortho.frame_poses(t_ortho.frames, "orthometric")])
     diff = h_rel - h_ortho
     print(f"above_takeoff - orthometric frame heights: {diff.mean():+.3f} m (std {diff.std():.1e})")
