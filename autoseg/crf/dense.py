@@ -54,6 +54,7 @@ _PRESET_KEYS = {
     "theta_beta",
     "theta_height",
     "iterations",
+    "refiner",
 }
 
 
@@ -150,7 +151,8 @@ def params_from_dict(data: dict, *, origin: str = "<dict>") -> CRFParams:
     tb = data["theta_beta"]
     if isinstance(tb, int | float):
         tb = [tb]
-    extra = {k: data[k] for k in ("description", "source", "objective", "band_units") if k in data}
+    extra = {k: data[k] for k in ("description", "source", "objective", "band_units", "refiner")
+             if k in data}
     try:
         return CRFParams(
             w1=float(data["w1"]),

@@ -454,12 +454,16 @@ def _file_stamp(path: str | None) -> list:
     return [str(Path(path).resolve()), st.st_size, int(st.st_mtime_ns)]
 
 
+#: Preset keys that do not change a refinement's result (left out of its cache key).
+_DESCRIPTIVE = ("name", "description", "source", "objective", "band_units", "refiner")
+
+
 def refine_cache_key(inputs: RasterInputs, params: CRFParams, tile: int, halo: int | None) -> str:
     """A stable key of one refinement: the inputs' identity, the parameters and the tiling.
 
     The inputs are identified like acquisition's cache does (path, size, modification time), so
-    a rewritten file gets a new key; descriptive preset keys (description, source, units) are left
-    out, so renaming a preset does not invalidate its results.
+    a rewritten file gets a new key; descriptive preset keys (name, description, source, units)
+    are left out, so renaming a preset does not invalidate its results.
     """
     import hashlib
     import json
@@ -473,7 +477,7 @@ def refine_cache_key(inputs: RasterInputs, params: CRFParams, tile: int, halo: i
     p = params.to_dict()
     blob = json.dumps(
         {"inputs": d,
-         "params": {k: p[k] for k in sorted(p) if k not in ("description", "source", "band_units")},
+         "params": {k: p[k] for k in sorted(p) if k not in _DESCRIPTIVE},
          "tile": tile, "halo": halo},
         sort_keys=True, default=str,
     )
@@ -482,7 +486,7 @@ def refine_cache_key(inputs: RasterInputs, params: CRFParams, tile: int, halo: i
 
 def cached_refined_path(cache_dir: str | Path, inputs: RasterInputs, params: CRFParams,
                         tile: int, halo: int | None) -> Path:
-    """Where :func:`refine_raster_cached` keeps a refinement: ``<cache_dir>/landcover-crf-<key>.tif``."""
+    """Where :func:`refine_raster_cached` keeps a refinement (``landcover-crf-<key>.tif``)."""
     return Path(cache_dir) / f"landcover-crf-{refine_cache_key(inputs, params, tile, halo)}.tif"
 
 

@@ -196,3 +196,96 @@ def evaluate(params: CRFParams | None, samples: list[Sample],
     out = _average(rows, weights)
     out["loss"] = out["boundary_loss" if objective == "boundary" else "wce"]
     return out
+
+
+# --------------------------------------------------------------- the frame refiner's parameters
+
+
+@dataclass(frozen=True)
+class FrameSample:
+    """One frame for tuning the ``crf`` frame refiner: what it sees and what it should give.
+
+    Attributes:
+        image: uint8 ``(H, W)`` preprocessed thermal frame.
+        projected: uint8 ``(H, W)`` projected labels (class-set ids, 255 unknown).
+        truth: uint8 ``(H, W)`` ground truth in the same class set (255 ignore).
+    """
+
+    image: np.ndarray
+    projected: np.ndarray
+    truth: np.ndarray
+
+
+@dataclass(frozen=True)
+class FrameSearchSpace:
+    """Ranges of the frame refiner's tuned values (log-uniform except the confidences).
+
+    The unary's confidences are drawn as ``max_confidence`` and ``min_confidence / max_confidence``
+    so that every draw is valid (``min <= max``).
+    """
+
+    w1: tuple[float, float] = (0.1, 300.0)
+    w2: tuple[float, float] = (0.01, 30.0)
+    theta_alpha: tuple[float, float] = (1.0, 120.0)
+    theta_gamma: tuple[float, float] = (0.5, 20.0)
+    theta_beta: tuple[float, float] = (0.5, 120.0)
+    max_confidence: tuple[float, float] = (0.35, 0.98)
+    min_ratio: tuple[float, float] = (0.3, 1.0)
+    boundary_width: tuple[float, float] = (0.5, 30.0)
+
+
+def suggest_frame_refiner(trial: Any, space: FrameSearchSpace = FrameSearchSpace(),
+                          iterations: int = 5) -> dict[str, Any]:
+    """Draw the frame refiner's settings from an Optuna ``trial``.
+
+    Returns:
+        keyword arguments of :class:`autoseg.refine.crf.CRFRefiner` (``params``,
+        ``min_confidence``, ``max_confidence``, ``boundary_width``).
+    """
+    def f(name: str, r: tuple[float, float], log: bool = True) -> float:
+        return float(trial.suggest_float(name, r[0], r[1], log=log))
+
+    params = CRFParams(
+        w1=f("w1", space.w1), w2=f("w2", space.w2), theta_alpha=f("theta_alpha", space.theta_alpha),
+        theta_gamma=f("theta_gamma", space.theta_gamma),
+        theta_beta=(f("theta_beta_0", space.theta_beta),), iterations=iterations,
+        name="thermal-frame", bands=("thermal",),
+    )
+    c_max = f("max_confidence", space.max_confidence, log=False)
+    ratio = f("min_ratio", space.min_ratio, log=False)
+    return {"params": params, "max_confidence": c_max, "min_confidence": c_max * ratio,
+            "boundary_width": f("boundary_width", space.boundary_width)}
+
+
+def frame_trial_values(params: CRFParams, min_confidence: float, max_confidence: float,
+                       boundary_width: float) -> dict[str, float]:
+    """Frame refiner settings as Optuna trial values (to enqueue the current preset first)."""
+    return {"w1": params.w1, "w2": params.w2, "theta_alpha": params.theta_alpha,
+            "theta_gamma": params.theta_gamma, "theta_beta_0": params.theta_beta[0],
+            "max_confidence": max_confidence, "min_ratio": min_confidence / max_confidence,
+            "boundary_width": boundary_width}
+
+
+def evaluate_frames(refiner: Any | None, samples: list[FrameSample],
+                    num_classes: int) -> dict[str, float]:
+    """Score a frame refiner (``None``: the projection itself) on ``samples``.
+
+    Returns:
+        ``{"loss", "boundary_loss", "miou"}``: ``boundary_loss`` is the mean over frames
+        (weighted by labelled pixels) of the boundary loss against the truth, ``loss`` equals it;
+        ``miou`` is the dataset mIoU of the summed confusion matrix, computed as the pipeline
+        does (:class:`autoseg.metrics.ConfusionAccumulator`).
+    """
+    if not samples:
+        raise ValueError("no frame samples")
+    from autoseg.metrics import ConfusionAccumulator
+
+    losses, weights = [], []
+    acc = ConfusionAccumulator(num_classes)
+    for s in samples:
+        pred = s.projected if refiner is None else refiner.refine(s.image, s.projected)
+        losses.append(boundary_loss(pred, s.truth, num_classes))
+        weights.append(int((s.truth != IGNORE).sum()))
+        acc.update(pred, s.truth)
+    loss = float(np.average(losses, weights=np.asarray(weights, np.float64)))
+    return {"loss": loss, "boundary_loss": loss, "miou": acc.mean_iou()}

@@ -31,6 +31,10 @@ from autoseg.refine.registry import register
 
 UNKNOWN = 255
 
+#: The unary's settings where neither the caller nor the preset's ``refiner:`` block gives them.
+UNARY_DEFAULTS: dict[str, float] = {"min_confidence": 0.4, "max_confidence": 0.9,
+                                    "boundary_width": 8.0}
+
 
 def class_boundaries(labels: np.ndarray, unknown: int = UNKNOWN) -> np.ndarray:
     """Pixels with a 4-neighbour of a different known class (unknown pixels make no boundary)."""
@@ -67,6 +71,10 @@ def boundary_confidence(
 class CRFRefiner:
     """Dense CRF refinement of projected labels on the preprocessed thermal frame.
 
+    The unary's settings (``min_confidence``, ``max_confidence``, ``boundary_width``) left at
+    ``None`` come from the preset's ``refiner:`` block (a tuned preset carries them), else from
+    :data:`UNARY_DEFAULTS`.
+
     Attributes:
         preset: preset name or path (used when ``params`` is None).
         params: CRF parameters with exactly one ``theta_beta`` (the thermal band).
@@ -77,9 +85,9 @@ class CRFRefiner:
 
     preset: str = "thermal-frame"
     params: CRFParams | None = None
-    min_confidence: float = 0.4
-    max_confidence: float = 0.9
-    boundary_width: float = 8.0
+    min_confidence: float | None = None
+    max_confidence: float | None = None
+    boundary_width: float | None = None
     name: str = field(default="crf", init=False)
 
     def __post_init__(self) -> None:
@@ -89,6 +97,14 @@ class CRFRefiner:
             from autoseg.crf.dense import params_from_dict
 
             self.params = params_from_dict(self.params, origin="refiner options")
+        block = self.params.extra.get("refiner") or {}
+        unknown = set(block) - set(UNARY_DEFAULTS)
+        if unknown:
+            raise ValueError(f"preset {self.params.name!r}: unknown refiner keys "
+                             f"{sorted(unknown)}; known: {sorted(UNARY_DEFAULTS)}")
+        for key, default in UNARY_DEFAULTS.items():
+            if getattr(self, key) is None:
+                setattr(self, key, float(block.get(key, default)))
         if self.params.num_bands != 1:
             raise ValueError(
                 f"the frame CRF conditions on one band (the thermal frame); preset "

@@ -93,3 +93,31 @@ def test_bad_inputs(tmp_path):
     with pytest.raises(FileNotFoundError, match="land cover raster"):
         refine_raster(RasterInputs("nope.tif", inputs.imagery, bands=(1, 2, 3)), PARAMS,
                       tmp_path / "o.tif")
+
+
+def test_refine_raster_cached_reuses_and_keys_on_inputs(tmp_path):
+    import os
+
+    from autoseg.crf.tiles import refine_cache_key, refine_raster_cached
+
+    _, inputs = make_scene(tmp_path, size=128)
+    cache = tmp_path / "cache"
+    path, res = refine_raster_cached(inputs, PARAMS, cache, tile=64, n_workers=1, processes=False)
+    assert res is not None and res.path == path and path.exists()
+    assert path.name == f"landcover-crf-{refine_cache_key(inputs, PARAMS, 64, None)}.tif"
+    assert sorted(p.name for p in cache.iterdir()) == [path.name]  # no temporary left
+    stamp = path.stat().st_mtime_ns
+    again, res2 = refine_raster_cached(inputs, PARAMS, cache, tile=64, n_workers=1,
+                                       processes=False)
+    assert again == path and res2 is None and path.stat().st_mtime_ns == stamp
+    # another tiling, other parameters, a rewritten input: other keys
+    keys = {refine_cache_key(inputs, PARAMS, 64, None), refine_cache_key(inputs, PARAMS, 128, None),
+            refine_cache_key(inputs, PARAMS, 64, 8),
+            refine_cache_key(inputs, PARAMS.with_values(w1=11.0), 64, None)}
+    assert len(keys) == 4
+    st = os.stat(inputs.imagery)
+    os.utime(inputs.imagery, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    assert refine_cache_key(inputs, PARAMS, 64, None) not in keys
+    # descriptive preset keys do not matter
+    assert refine_cache_key(inputs, PARAMS.with_values(name="renamed", extra={"source": "x"}), 64,
+                            None) == refine_cache_key(inputs, PARAMS, 64, None)

@@ -62,3 +62,17 @@ def test_trivial_and_bad_inputs():
         CRFRefiner().refine(img, proj[:10])
     with pytest.raises(ValueError, match="min_confidence"):
         CRFRefiner(min_confidence=0.95)
+
+
+def test_unary_settings_from_the_preset_refiner_block(tmp_path):
+    from autoseg.crf.dense import load_preset, save_preset
+
+    p = load_preset("thermal-frame").with_values(
+        extra={"refiner": {"min_confidence": 0.3, "max_confidence": 0.6, "boundary_width": 2.0}})
+    path = save_preset(p, tmp_path / "tuned.yaml")
+    r = CRFRefiner(preset=str(path))
+    assert (r.min_confidence, r.max_confidence, r.boundary_width) == (0.3, 0.6, 2.0)
+    assert CRFRefiner(preset=str(path), max_confidence=0.7).max_confidence == 0.7  # caller wins
+    bad = p.with_values(extra={"refiner": {"min_confidenc": 0.3}})
+    with pytest.raises(ValueError, match="unknown refiner keys"):
+        CRFRefiner(params=bad)
