@@ -13,6 +13,7 @@ campaign (pose noise, a coarse misregistered land cover, a bare-earth DEM withou
 from __future__ import annotations
 
 import io
+import warnings
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -35,9 +36,10 @@ from autoseg.terrain import MeshSpec, SemanticTerrain, build_mesh
 ALTITUDE_MODES = ("orthometric", "ellipsoid", "above_takeoff")
 EPOCH_S = 1_717_290_000.0  # 2024-06-02 01:00 UTC: a clear evening in Kentucky
 COARSE_RES_M = 5.0  # the whole-extent world grid (10 m land cover from 2 x 2 sub-pixels, 3 m DEM)
-TRUTH_MESH = MeshSpec(n_range=600, n_lateral=480, near_spacing_m=0.5)
-"""Mesh of the 1 m truth render (denser than the pipeline's 250 x 200: canopy edges stay edges);
-its window is cut to the 1 m truth area per campaign."""
+TRUTH_MESH = MeshSpec(n_range=400, n_lateral=320, near_spacing_m=0.5)
+"""Mesh of the 1 m truth render, denser than the pipeline's 250 x 200 and its window cut to the
+1 m truth area per campaign (a denser mesh changes little: edges are shaped by the DSM, where
+objects rise inside their footprints, see :func:`autoseg.synth.world.crown_profile`)."""
 _CACHE_ENTRIES = 4
 _WORLD_CACHE: OrderedDict[tuple, WorldLayers] = OrderedDict()
 
@@ -138,7 +140,6 @@ def generate_campaign(
     ss = np.random.SeedSequence([seed, 4242])
     rng_raster, *rng_traj = [np.random.default_rng(s) for s in ss.spawn(1 + p.trajectories)]
     frame_map = MapFrame(f"EPSG:{world.site.utm_epsg}")
-    crs = world.site.crs
 
     # flights (true states) first: they decide where the 1 m truth is needed
     plans = flight_plans(world, p.trajectories)
@@ -170,11 +171,7 @@ def generate_campaign(
 
     # frames: true poses -> truth render; noisy poses -> poses.csv
     camera = flight.camera_model(p.width, p.height)
-    near = _Truth(
-        SemanticTerrain(fine.material, fine_t, fine.dsm, fine_t, str(crs)), fine.thermal_offset
-    )
-    far = _Truth(SemanticTerrain(coarse.material, coarse_t, coarse.dsm, coarse_t, str(crs)),
-                 coarse.thermal_offset)  # fmt: skip
+    near, far = _Truth.of(fine), _Truth.of(coarse)
     # the truth mesh window: the farthest 1 m truth point from any camera (beyond: the far render)
     reach = 2.0 * np.sqrt(2.0) * half_fine + 10.0
     near.spec = replace(TRUTH_MESH, forward_m=reach, lateral_m=2 * reach, backward_m=reach)
@@ -222,19 +219,32 @@ def _evaluate(
 
 @dataclass
 class _Truth:
-    """A truth terrain (material ids + surface heights), its thermal residual and render mesh."""
+    """A truth terrain (material ids + surface heights), its surface temperature and mesh.
+
+    ``temperature`` is the world-tied surface temperature (deg C: the material's mean plus the
+    thermal residual) on the terrain's grid.
+    """
 
     terrain: SemanticTerrain
-    residual: np.ndarray
+    temperature: np.ndarray
     spec: MeshSpec = MeshSpec()
     renderer: LabelRenderer | None = None
 
-    def residual_at(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """Bilinear residual (K) at map points (edge values outside)."""
+    @classmethod
+    def of(cls, layers: WorldLayers) -> _Truth:
+        """The truth of a world grid (its DSM carries trees and roofs)."""
+        t, crs = layers.transform, str(layers.crs)
+        temp = thermal.surface_temperature(layers.material, layers.thermal_offset)
+        return cls(SemanticTerrain(layers.material, t, layers.dsm, t, crs), temp)
+
+    def temperature_at(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Bilinear surface temperature at map points (edge values outside)."""
         t = self.terrain.landcover_transform
         col = (e - t.c) / t.a - 0.5
         row = (n - t.f) / t.e - 0.5
-        return map_coordinates(self.residual, [row, col], order=1, mode="nearest", prefilter=False)
+        return map_coordinates(
+            self.temperature, [row, col], order=1, mode="nearest", prefilter=False
+        )
 
 
 def _write_rasters(folder: Path, world: World, fine: WorldLayers, coarse: WorldLayers, seed: int,
@@ -318,10 +328,10 @@ def _write_trajectory(folder, world, frame_map, camera, plan, leg, p, near, far,
     grid = camera.normalized_pixel_grid().reshape(-1, 2)
     lines = ["frame,timestamp"]
     for k, pose in enumerate(poses):
-        material, depth, residual = _render_truth(camera, pose, near, far, grid)
+        material, depth, surface_c = _render_truth(camera, pose, near, far, grid)
         up = (rays @ pose.R_render_cam[2]).reshape(material.shape)
         dist = depth / np.maximum(rays[:, 2].reshape(material.shape), 1e-6)
-        frame = cam.frame(material, residual, dist, up, float(frame_t[k]))
+        frame = cam.frame(material, surface_c, dist, up, float(frame_t[k]))
         labels = lut[material]
         labels[material == thermal.SKY] = sky_cm6
         stem = f"{k:06d}"
@@ -346,10 +356,12 @@ def _interp_q(leg: flight.VehicleStates, t: np.ndarray) -> np.ndarray:
 
 def _render_truth(camera, pose, near: _Truth, far: _Truth,
                   grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """Material ids, optical-axis depth and thermal residual of one frame.
+    """Material ids, optical-axis depth and surface temperature (deg C) of one frame.
 
-    The 1 m truth where it is met, else the whole-extent one; the residual is sampled at each
-    pixel's surface point (``E = E0 + k d (R (x, y, 1))_E``, as the renderer looks classes up).
+    The 1 m truth where it is met, else the whole-extent one. Each pixel's surface point is
+    ``E = E0 + k d (R (x, y, 1))_E`` (where the renderer looks classes up); its temperature is the
+    mean over the pixel's ground footprint (:func:`_footprint_mean`), as a sensor integrates
+    radiance over its pixel, so the far field is not point-sampled (aliased) texture.
     """
     a = near.renderer.render(build_mesh(near.terrain, pose, camera, near.spec), pose)
     b = far.renderer.render(build_mesh(far.terrain, pose, camera, far.spec), pose)
@@ -360,13 +372,60 @@ def _render_truth(camera, pose, near: _Truth, far: _Truth,
     d = depth.ravel().astype(np.float64) * pose.scale_factor
     e = pose.position_map[0] + d * (grid[:, 0] * r[0, 0] + grid[:, 1] * r[0, 1] + r[0, 2])
     n = pose.position_map[1] + d * (grid[:, 0] * r[1, 0] + grid[:, 1] * r[1, 1] + r[1, 2])
-    surface = material.ravel() < thermal.SKY
-    near_px = surface & ~use_far.ravel()
-    far_px = surface & use_far.ravel()
-    residual = np.zeros(material.size, np.float32)
-    residual[near_px] = near.residual_at(e[near_px], n[near_px])
-    residual[far_px] = far.residual_at(e[far_px], n[far_px])
-    return material, depth, residual.reshape(material.shape)
+    shape = material.shape
+    surface = material < thermal.SKY
+    source = np.where(surface, np.where(use_far, 2, 1), 0)  # 0 none, 1 near, 2 far
+    temp = np.zeros(material.size, np.float32)
+    for truth, code in ((near, 1), (far, 2)):
+        temp[(source == code).ravel()] = _footprint_mean(
+            truth, e.reshape(shape), n.reshape(shape), depth, source == code
+        )
+    return material, depth, temp.reshape(shape)
+
+
+_FOOTPRINT_STEPS = ((-0.375, -0.25), (-0.125, 0.25), (0.125, -0.25), (0.375, 0.25),
+                    (-0.375, 0.25), (-0.125, -0.25), (0.125, 0.25), (0.375, -0.25))  # fmt: skip
+
+
+def _footprint_mean(truth: _Truth, e: np.ndarray, n: np.ndarray, depth: np.ndarray,
+                    mask: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Mean surface temperature over the ground footprints of the pixels in ``mask``.
+
+    A pixel's footprint is spanned by the half-way points to its row and column neighbours'
+    surface points (neighbours on the same surface: same truth, depth within 15%; else that
+    axis is not extended), sampled at 8 points; the footprint is what makes a distant, grazing
+    pixel (tens of metres long on the ground) a mixture, not one point's class temperature.
+    """
+
+    def half_step(axis: int) -> tuple[np.ndarray, np.ndarray]:
+        steps = []
+        for shift in (1, -1):
+            ok = mask & np.roll(mask, -shift, axis=axis)
+            dd = np.roll(depth, -shift, axis=axis)
+            ok &= np.abs(dd - depth) < 0.15 * np.maximum(depth, 1e-3)
+            if axis == 0:
+                ok[-1 if shift == 1 else 0, :] = False
+            else:
+                ok[:, -1 if shift == 1 else 0] = False
+            de = (np.roll(e, -shift, axis=axis) - e) * shift
+            dn = (np.roll(n, -shift, axis=axis) - n) * shift
+            steps.append((np.where(ok, de, np.nan), np.where(ok, dn, np.nan)))
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN pairs: no extension
+            se = np.nanmean(np.stack([steps[0][0], steps[1][0]]), axis=0)
+            sn = np.nanmean(np.stack([steps[0][1], steps[1][1]]), axis=0)
+        se, sn = np.nan_to_num(se[mask]), np.nan_to_num(sn[mask])
+        length = np.hypot(se, sn)
+        scale = np.minimum(1.0, 60.0 / np.maximum(length, 1e-9))  # at most 60 m per pixel
+        return se * scale, sn * scale
+
+    ve, vn = half_step(0)
+    he, hn = half_step(1)
+    e0, n0 = e[mask], n[mask]
+    total = np.zeros(e0.shape, np.float32)
+    for sv, sh in _FOOTPRINT_STEPS:
+        total += truth.temperature_at(e0 + sv * ve + sh * he, n0 + sv * vn + sh * hn)
+    return total / len(_FOOTPRINT_STEPS)
 
 
 def _campaign_yaml(

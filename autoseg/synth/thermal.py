@@ -1,13 +1,14 @@
 """Synthetic 16-bit thermal frames from a rendered frame of the truth world.
 
-The truth is rendered with the *material* ids as the land cover, and each pixel's world-tied
-temperature residual (texture, roof offsets, shade, moisture; float kelvin, see
-:meth:`~autoseg.synth.world.World.evaluate`) is sampled bilinearly at the pixel's surface point
-(from the rendered depth), so the texture stays put on the ground from frame to frame and has no
-quantisation steps. This module turns materials and residuals into temperatures, adds sky (cold,
-smooth, colder upwards), atmospheric path (towards air temperature with distance), then the camera:
-optical blur, vignetting, a per-trajectory column pattern, temporal noise and a slow gain and
-offset drift, to counts (about 55 counts per kelvin around 8000).
+The truth is rendered with the *material* ids as the land cover. The world-tied surface
+temperature (:func:`surface_temperature`: the material's mean plus the residual of texture, roof
+offsets, shade and moisture, float kelvin, see :meth:`~autoseg.synth.world.World.evaluate`) is
+averaged over each pixel's ground footprint around its surface point (from the rendered depth;
+``autoseg.synth.campaign``), so the texture stays put on the ground from frame to frame, has no
+quantisation steps, and distant grazing pixels are mixtures, not aliased point samples. This
+module adds sky (cold, smooth, colder upwards), atmospheric path (towards air temperature with
+distance), then the camera: optical blur, vignetting, a per-trajectory column pattern, temporal
+noise and a slow gain and offset drift, to counts (about 55 counts per kelvin around 8000).
 """
 
 from __future__ import annotations
@@ -23,6 +24,11 @@ SKY_HORIZON_C = -20.0  # clear sky: very cold and smooth (about 1.5 K over the 1
 SKY_ZENITH_C = -30.0
 COUNTS_PER_K = 55.0
 COUNTS_AT_10C = 8000.0
+
+
+def surface_temperature(material: np.ndarray, residual_k: np.ndarray) -> np.ndarray:
+    """World-tied surface temperature (deg C, float32): material mean plus residual."""
+    return (MEAN_TEMPERATURE_C[material] + residual_k).astype(np.float32)
 
 
 class ThermalCamera:
@@ -45,23 +51,21 @@ class ThermalCamera:
         self.drift_phase = rng.uniform(0, 2 * np.pi, 2)
 
     def frame(
-        self, material: np.ndarray, residual_k: np.ndarray, depth_m: np.ndarray, ray_up: np.ndarray,
+        self, material: np.ndarray, surface_c: np.ndarray, depth_m: np.ndarray, ray_up: np.ndarray,
         t: float,
     ) -> np.ndarray:  # fmt: skip
         """One uint16 frame.
 
         Args:
             material: rendered material ids ``(H, W)`` (254 sky, 255 unknown).
-            residual_k: temperature residual at each pixel's surface point, kelvin.
+            surface_c: surface temperature seen by each pixel (deg C; its footprint's mean).
             depth_m: distance along each pixel's ray to the surface, metres (0 = none).
             ray_up: the up component of each pixel's unit ray (sine of its elevation).
             t: seconds since the start of the trajectory (drives the gain drift).
         """
         material = np.asarray(material)
         surface = material < SKY
-        temp = MEAN_TEMPERATURE_C[np.where(surface, material, 0)] + np.where(
-            surface, residual_k, 0.0
-        )
+        temp = np.where(surface, surface_c, 0.0)
         tau = np.exp(-np.maximum(depth_m, 0.0) / 2500.0)
         temp = AIR_C + (temp - AIR_C) * tau
         sky_t = SKY_HORIZON_C + (SKY_ZENITH_C - SKY_HORIZON_C) * np.clip(ray_up, 0.0, 1.0)

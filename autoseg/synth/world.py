@@ -552,7 +552,7 @@ def inside_footprint(mask: np.ndarray, res: float) -> np.ndarray:
 
 # Texture amplitude (K) per material and mean temperature (deg C) on a clear evening just after
 # sunset: water and paved surfaces keep the day's heat, grass cools fastest, canopies stay near
-# air temperature (warmer than grass), roofs cool radiatively (cold). Class contrast (several K)
-# dominates the texture (a few tenths of a K), as in aerial LWIR surveys.
+# air temperature (warmer than grass), bare soil in between, roofs cool radiatively (cold). Class
+# contrast (several K) dominates the texture (a few tenths of a K), as in aerial LWIR surveys.
 TEXTURE_K = np.array([0.05, 0.7, 0.45, 0.6, 0.5, 0.6, 0.3, 0.6, 0.25, 0.3, 0.4])
-MEAN_TEMPERATURE_C = np.array([18.0, 14.0, 8.0, 11.0, 10.5, 12.0, 21.0, 15.5, 5.0, 17.5, 16.0])
+MEAN_TEMPERATURE_C = np.array([18.0, 14.0, 8.0, 11.0, 10.0, 11.5, 21.0, 12.5, 5.0, 17.5, 15.0])
