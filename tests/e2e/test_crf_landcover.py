@@ -90,10 +90,14 @@ def test_refined_landcover_feeds_the_projection_and_is_cached(
     again = campaign_flow(str(crf_campaign), str(out), refiner="none", class_set="cm6", track=False)
     assert json.loads((out / "run.json").read_text())["terrain"] == terrain_dir
     assert again["projected"]["dataset_miou"] == pytest.approx(result["projected"]["dataset_miou"])
-    # a new terrain (its folder gone, e.g. another render window) reuses the cached refinement
+    # a new terrain (its folder gone, e.g. another render window) reuses the cached refinement;
+    # this run also refines the frames with the frame CRF (`--refiner crf`) on top
     shutil.rmtree(terrain_dir)
-    campaign_flow(str(crf_campaign), str(tmp_path / "out2"), refiner="none", class_set="cm6",
-                  track=False)
+    third = campaign_flow(str(crf_campaign), str(tmp_path / "out2"), refiner="crf",
+                          class_set="cm6", track=False)
+    assert third["frames"]["failed"] == 0
+    assert third["projected"]["dataset_miou"] == pytest.approx(result["projected"]["dataset_miou"])
+    assert third["refined"]["dataset_miou"] > 0.4
     meta2 = json.loads(open(f"{terrain_dir}/terrain.json").read())
     assert meta2["detail"]["reused"] and meta2["detail"]["refined"] == refined
     assert os.stat(refined).st_mtime_ns == before
