@@ -13,6 +13,9 @@ carries the generator's EKF-like noise) with ``--refiner none|slic|felzenszwalb|
 projected and refined dataset mIoU (CM-6/5/3) from each run's metrics.json.
 
     .venv/bin/python bench/crf_tables.py frames [--preset tiny] [--seed 0]
+
+(bench/frame_crf.py tunes the frame refiner and prints the same comparison in-process, with the
+boundary loss, from one projection per frame.)
 """
 
 from __future__ import annotations
