@@ -5,15 +5,21 @@ satellite view (10 m Dynamic-World-like land cover in EPSG:4326 with its probabi
 in EPSG:5070, NAIP-like 1 m imagery) and its truth (1 m land cover in Dynamic World ids and in the
 CRF's 7 classes, 1 m DEM and DSM, in UTM), flies the :class:`~autoseg.synth.flight.FlightPlan` s,
 and renders each frame's ground truth and thermal image with the project's renderer from the
-*true* poses, the 1 m truth land cover and the truth DSM (a 10/3 m truth beyond the 1 m area). The
+*true* poses, the 1 m truth land cover and the truth DSM (a 5 m truth beyond the 1 m area). The
 pose log written is the EKF-like noisy one; the pipeline therefore sees the errors of a real
 campaign (pose noise, a coarse misregistered land cover, a bare-earth DEM without trees).
+
+Cost: the world is evaluated on two grids (1 m around the flights, 5 m over the whole extent;
+the 10 m land cover takes 2 x 2 sub-pixels, the 3 m DEM is a cubic warp of the 5 m one) with the
+fast grid noise of :func:`autoseg.synth.noise.fbm_grid`, and cached in-process per seed and grid
+(generating the same seed again, e.g. with another altitude mode, skips it). Each truth terrain
+has its own renderer, so its GL buffers are reused from frame to frame. ``bench/bench_synth.py``
+prints the generation time per preset.
 """
 
 from __future__ import annotations
 
 import io
-import warnings
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -22,7 +28,6 @@ import cv2
 import numpy as np
 import yaml
 from affine import Affine
-from scipy.ndimage import map_coordinates
 
 from autoseg import classes
 from autoseg.geo.pose import camera_poses
@@ -238,13 +243,18 @@ class _Truth:
         return cls(SemanticTerrain(layers.material, t, layers.dsm, t, crs), temp)
 
     def temperature_at(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """Bilinear surface temperature at map points (edge values outside)."""
+        """Bilinear surface temperature at map points (edge values outside), float32."""
         t = self.terrain.landcover_transform
-        col = (e - t.c) / t.a - 0.5
-        row = (n - t.f) / t.e - 0.5
-        return map_coordinates(
-            self.temperature, [row, col], order=1, mode="nearest", prefilter=False
-        )
+        col = ((e - t.c) / t.a - 0.5).astype(np.float32).ravel()
+        row = ((n - t.f) / t.e - 0.5).astype(np.float32).ravel()
+        # cv2.remap (fast bilinear) wants 2-D maps under 32767 a side: fold the points
+        width = 4096
+        pad = -len(col) % width
+        col = np.pad(col, (0, pad)).reshape(-1, width)
+        row = np.pad(row, (0, pad)).reshape(-1, width)
+        out = cv2.remap(self.temperature, col, row, cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+        return out.ravel()[: len(e.ravel())]
 
 
 def _write_rasters(folder: Path, world: World, fine: WorldLayers, coarse: WorldLayers, seed: int,
@@ -398,34 +408,31 @@ def _footprint_mean(truth: _Truth, e: np.ndarray, n: np.ndarray, depth: np.ndarr
     """
 
     def half_step(axis: int) -> tuple[np.ndarray, np.ndarray]:
-        steps = []
+        se = np.zeros(depth.shape, np.float64)
+        sn = np.zeros(depth.shape, np.float64)
+        count = np.zeros(depth.shape, np.float32)
         for shift in (1, -1):
             ok = mask & np.roll(mask, -shift, axis=axis)
-            dd = np.roll(depth, -shift, axis=axis)
-            ok &= np.abs(dd - depth) < 0.15 * np.maximum(depth, 1e-3)
+            ok &= np.abs(np.roll(depth, -shift, axis=axis) - depth) < 0.15 * depth
             if axis == 0:
                 ok[-1 if shift == 1 else 0, :] = False
             else:
                 ok[:, -1 if shift == 1 else 0] = False
-            de = (np.roll(e, -shift, axis=axis) - e) * shift
-            dn = (np.roll(n, -shift, axis=axis) - n) * shift
-            steps.append((np.where(ok, de, np.nan), np.where(ok, dn, np.nan)))
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN pairs: no extension
-            se = np.nanmean(np.stack([steps[0][0], steps[1][0]]), axis=0)
-            sn = np.nanmean(np.stack([steps[0][1], steps[1][1]]), axis=0)
-        se, sn = np.nan_to_num(se[mask]), np.nan_to_num(sn[mask])
-        length = np.hypot(se, sn)
-        scale = np.minimum(1.0, 60.0 / np.maximum(length, 1e-9))  # at most 60 m per pixel
+            se += np.where(ok, (np.roll(e, -shift, axis=axis) - e) * shift, 0.0)
+            sn += np.where(ok, (np.roll(n, -shift, axis=axis) - n) * shift, 0.0)
+            count += ok
+        count = np.maximum(count[mask], 1.0)
+        se, sn = se[mask] / count, sn[mask] / count
+        scale = np.minimum(1.0, 60.0 / np.maximum(np.hypot(se, sn), 1e-9))  # at most 60 m
         return se * scale, sn * scale
 
     ve, vn = half_step(0)
     he, hn = half_step(1)
     e0, n0 = e[mask], n[mask]
-    total = np.zeros(e0.shape, np.float32)
-    for sv, sh in _FOOTPRINT_STEPS:
-        total += truth.temperature_at(e0 + sv * ve + sh * he, n0 + sv * vn + sh * hn)
-    return total / len(_FOOTPRINT_STEPS)
+    steps = np.array(_FOOTPRINT_STEPS)
+    pe = e0[None] + steps[:, :1] * ve[None] + steps[:, 1:] * he[None]
+    pn = n0[None] + steps[:, :1] * vn[None] + steps[:, 1:] * hn[None]
+    return truth.temperature_at(pe, pn).reshape(len(steps), -1).mean(axis=0)
 
 
 def _campaign_yaml(
