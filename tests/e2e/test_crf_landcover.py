@@ -2,7 +2,7 @@
 
 The tiny generated campaign (NAIP-like 1 m RGB-NIR imagery in ``sources.imagery``) run through the
 real campaign flow: the refined raster becomes the terrain's detail layer, the projection uses it,
-and a rerun reuses the cached refinement.
+and a rerun reuses the cached refinement (slow); the refinement block's validation (fast).
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ import shutil
 import numpy as np
 import pytest
 import rasterio
+import yaml
 
 from autoseg import classes
 from autoseg.campaign import load_campaign
+from autoseg.config import CampaignError
 from autoseg.outputs import read_label_png
-from autoseg.site import load_prepared_terrain
+from autoseg.site import load_prepared_terrain, refinement_plan
 from autoseg.terrain import _nearest
-
-pytestmark = pytest.mark.slow
 
 
 @pytest.fixture()
@@ -36,6 +36,7 @@ def crf_campaign(tiny_campaign, tmp_path, monkeypatch):
     return camp
 
 
+@pytest.mark.slow
 def test_refined_landcover_feeds_the_projection_and_is_cached(
     prefect_harness, crf_campaign, tmp_path
 ):
@@ -101,3 +102,39 @@ def test_refined_landcover_feeds_the_projection_and_is_cached(
     meta2 = json.loads(open(f"{terrain_dir}/terrain.json").read())
     assert meta2["detail"]["reused"] and meta2["detail"]["refined"] == refined
     assert os.stat(refined).st_mtime_ns == before
+
+
+def _with(camp, text):
+    cfg = (camp / "campaign.yaml").read_text()
+    (camp / "campaign.yaml").write_text(cfg.rsplit("\nrefinement:", 1)[0] + "\n" + text + "\n")
+    return load_campaign(camp)
+
+
+def test_refinement_block_is_validated_with_clear_errors(crf_campaign):
+    plan = refinement_plan(load_campaign(crf_campaign))
+    assert plan.preset == "rgbnir" and plan.inputs.bands == (1, 2, 3, 4) and plan.tile == 1024
+    assert plan.inputs.imagery.endswith("naip_1m.tif") and plan.inputs.src_scheme == "dynamic-world"
+    assert plan.inputs.landcover.endswith(".tif") and plan.halo is None and plan.scheduler is None
+    assert refinement_plan(_with(crf_campaign, "refinement: {method: none}")) is None
+    rgb = refinement_plan(_with(crf_campaign, "refinement: {method: crf, bands: [1, 2, 3]}"))
+    assert rgb.preset == "rgb" and rgb.params.num_bands == 3  # default preset by band count
+    for text, match in [
+        ("refinement: {method: crf, presett: rgb}", "unknown key `presett`"),
+        ("refinement: {method: crf, preset: nope}", "unknown CRF preset 'nope'"),
+        ("refinement: {method: crf, tile: 1000}", "multiple of 16"),
+        ("refinement: {method: crf, bands: [0, 1, 2]}", "1-based"),
+    ]:
+        with pytest.raises(CampaignError, match=match):
+            _with(crf_campaign, text)
+    for text, match in [
+        ("refinement: {method: crf, preset: rgb}", "conditions on 3 imagery bands"),
+        ("refinement: {method: crf, imagery: missing.tif}", "missing.tif does not exist"),
+        ("refinement: {method: crf, preset: tuned.yaml}", "tuned.yaml does not exist"),
+    ]:
+        with pytest.raises(CampaignError, match=match):
+            refinement_plan(_with(crf_campaign, text))
+    doc = yaml.safe_load((crf_campaign / "campaign.yaml").read_text())
+    del doc["sources"]["imagery"]
+    (crf_campaign / "campaign.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(CampaignError, match="refinement.imagery"):
+        refinement_plan(load_campaign(crf_campaign))
