@@ -244,9 +244,20 @@ class _Truth:
 
     def temperature_at(self, e: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Bilinear surface temperature at map points (edge values outside), float32."""
+        col, row = self.pixel_coords(e, n)
+        return self.temperature_at_pixels(col, row)
+
+    def pixel_coords(self, e: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Float32 ``(col, row)`` of map points on the truth grid (pixel centres at integers)."""
         t = self.terrain.landcover_transform
-        col = ((e - t.c) / t.a - 0.5).astype(np.float32).ravel()
-        row = ((n - t.f) / t.e - 0.5).astype(np.float32).ravel()
+        return ((e - t.c) / t.a - 0.5).astype(np.float32), ((n - t.f) / t.e - 0.5).astype(
+            np.float32
+        )
+
+    def temperature_at_pixels(self, col: np.ndarray, row: np.ndarray) -> np.ndarray:
+        """Bilinear surface temperature at float pixel coordinates (edge values outside)."""
+        shape = col.shape
+        col, row = col.ravel(), row.ravel()
         # cv2.remap (fast bilinear) wants 2-D maps under 32767 a side: fold the points
         width = 4096
         pad = -len(col) % width
@@ -254,7 +265,7 @@ class _Truth:
         row = np.pad(row, (0, pad)).reshape(-1, width)
         out = cv2.remap(self.temperature, col, row, cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
-        return out.ravel()[: len(e.ravel())]
+        return out.ravel()[: int(np.prod(shape))].reshape(shape)
 
 
 def _write_rasters(folder: Path, world: World, fine: WorldLayers, coarse: WorldLayers, seed: int,
@@ -383,56 +394,68 @@ def _render_truth(camera, pose, near: _Truth, far: _Truth,
     e = pose.position_map[0] + d * (grid[:, 0] * r[0, 0] + grid[:, 1] * r[0, 1] + r[0, 2])
     n = pose.position_map[1] + d * (grid[:, 0] * r[1, 0] + grid[:, 1] * r[1, 1] + r[1, 2])
     shape = material.shape
-    surface = material < thermal.SKY
-    source = np.where(surface, np.where(use_far, 2, 1), 0)  # 0 none, 1 near, 2 far
-    temp = np.zeros(material.size, np.float32)
+    e, n = e.reshape(shape), n.reshape(shape)
+    source = np.where(material < thermal.SKY, np.where(use_far, 2, 1), 0).astype(np.int8)
+    ve, vn, he, hn = _footprint_axes(e, n, depth, source)
+    temp = np.zeros(shape, np.float32)
     for truth, code in ((near, 1), (far, 2)):
-        temp[(source == code).ravel()] = _footprint_mean(
-            truth, e.reshape(shape), n.reshape(shape), depth, source == code
-        )
-    return material, depth, temp.reshape(shape)
+        m = source == code
+        if m.any():
+            temp[m] = _footprint_mean(truth, e[m], n[m], ve[m], vn[m], he[m], hn[m])
+    return material, depth, temp
 
 
-_FOOTPRINT_STEPS = ((-0.375, -0.25), (-0.125, 0.25), (0.125, -0.25), (0.375, 0.25),
-                    (-0.375, 0.25), (-0.125, -0.25), (0.125, 0.25), (0.375, -0.25))  # fmt: skip
+_FOOTPRINT_STEPS = np.array([
+    (-0.375, -0.25), (-0.125, 0.25), (0.125, -0.25), (0.375, 0.25),
+    (-0.375, 0.25), (-0.125, -0.25), (0.125, 0.25), (0.375, -0.25),
+])  # fmt: skip
+"""Sample offsets of a pixel footprint (fractions of the row step, of the column step)."""
+_FOOTPRINT_MAX_M = 60.0
 
 
-def _footprint_mean(truth: _Truth, e: np.ndarray, n: np.ndarray, depth: np.ndarray,
-                    mask: np.ndarray) -> np.ndarray:  # fmt: skip
-    """Mean surface temperature over the ground footprints of the pixels in ``mask``.
+def _footprint_axes(e: np.ndarray, n: np.ndarray, depth: np.ndarray, source: np.ndarray):
+    """Per-pixel ground steps to the next row and column (``ve, vn, he, hn``, metres).
 
-    A pixel's footprint is spanned by the half-way points to its row and column neighbours'
-    surface points (neighbours on the same surface: same truth, depth within 15%; else that
-    axis is not extended), sampled at 8 points; the footprint is what makes a distant, grazing
-    pixel (tens of metres long on the ground) a mixture, not one point's class temperature.
+    The mean of the steps to both neighbours on the same surface (same truth, depth within
+    15%); 0 where no neighbour is; at most :data:`_FOOTPRINT_MAX_M` long.
     """
-
-    def half_step(axis: int) -> tuple[np.ndarray, np.ndarray]:
-        se = np.zeros(depth.shape, np.float64)
-        sn = np.zeros(depth.shape, np.float64)
+    out = []
+    for axis in (0, 1):
+        lo = (slice(None, -1), slice(None)) if axis == 0 else (slice(None), slice(None, -1))
+        hi = (slice(1, None), slice(None)) if axis == 0 else (slice(None), slice(1, None))
+        ok = (source[lo] == source[hi]) & (source[lo] > 0)
+        ok &= np.abs(depth[hi] - depth[lo]) < 0.15 * np.minimum(depth[hi], depth[lo])
         count = np.zeros(depth.shape, np.float32)
-        for shift in (1, -1):
-            ok = mask & np.roll(mask, -shift, axis=axis)
-            ok &= np.abs(np.roll(depth, -shift, axis=axis) - depth) < 0.15 * depth
-            if axis == 0:
-                ok[-1 if shift == 1 else 0, :] = False
-            else:
-                ok[:, -1 if shift == 1 else 0] = False
-            se += np.where(ok, (np.roll(e, -shift, axis=axis) - e) * shift, 0.0)
-            sn += np.where(ok, (np.roll(n, -shift, axis=axis) - n) * shift, 0.0)
-            count += ok
-        count = np.maximum(count[mask], 1.0)
-        se, sn = se[mask] / count, sn[mask] / count
-        scale = np.minimum(1.0, 60.0 / np.maximum(np.hypot(se, sn), 1e-9))  # at most 60 m
-        return se * scale, sn * scale
+        count[lo] += ok
+        count[hi] += ok
+        count = np.maximum(count, 1.0)
+        for coord in (e, n):
+            d = np.where(ok, (coord[hi] - coord[lo]).astype(np.float32), np.float32(0))
+            step = np.zeros(depth.shape, np.float32)
+            step[lo] += d
+            step[hi] += d
+            out.append(step / count)
+    ve, vn, he, hn = out
+    for a, b in ((ve, vn), (he, hn)):
+        scale = np.minimum(1.0, _FOOTPRINT_MAX_M / np.maximum(np.hypot(a, b), 1e-6))
+        a *= scale
+        b *= scale
+    return ve, vn, he, hn
 
-    ve, vn = half_step(0)
-    he, hn = half_step(1)
-    e0, n0 = e[mask], n[mask]
-    steps = np.array(_FOOTPRINT_STEPS)
-    pe = e0[None] + steps[:, :1] * ve[None] + steps[:, 1:] * he[None]
-    pn = n0[None] + steps[:, :1] * vn[None] + steps[:, 1:] * hn[None]
-    return truth.temperature_at(pe, pn).reshape(len(steps), -1).mean(axis=0)
+
+def _footprint_mean(truth: _Truth, e, n, ve, vn, he, hn) -> np.ndarray:
+    """Mean surface temperature over pixel footprints (8 samples spanning each pixel's steps).
+
+    A distant, grazing pixel is tens of metres long on the ground: the sensor integrates its
+    radiance over that footprint, so it sees a mixture, not one point's class temperature.
+    """
+    t = truth.terrain.landcover_transform
+    col, row = truth.pixel_coords(e, n)
+    sv = _FOOTPRINT_STEPS[:, :1].astype(np.float32)
+    sh = _FOOTPRINT_STEPS[:, 1:].astype(np.float32)
+    pc = col[None] + (sv * (ve / np.float32(t.a))[None] + sh * (he / np.float32(t.a))[None])
+    pr = row[None] + (sv * (vn / np.float32(t.e))[None] + sh * (hn / np.float32(t.e))[None])
+    return truth.temperature_at_pixels(pc, pr).mean(axis=0)
 
 
 def _campaign_yaml(
