@@ -237,3 +237,27 @@ def test_above_takeoff_altitude_mode(tmp_path, tiny):
     # one take-off offset for all frames, within the DEM's error (0.15 m RMS) and 3 m sampling
     assert np.ptp(diff) < 2e-3
     assert abs(diff.mean()) < 0.75
+
+
+def test_thermal_contrast_follows_the_scene(tiny):
+    """Water is a smooth region with a temperature step to its banks; class means dominate."""
+    root, _ = tiny
+    traj = root / "trajectories/t01_along_river"
+    kernel = np.ones((5, 5), np.uint8)
+    checked = 0
+    for f in sorted((traj / "frames").glob("*.png")):
+        kelvin = (cv2.imread(str(f), cv2.IMREAD_UNCHANGED).astype(float) - 8000.0) / 55.0
+        lab = cv2.imread(str(traj / "labels" / f.name), cv2.IMREAD_UNCHANGED)
+        water = (lab == 0).astype(np.uint8)
+        if water.sum() < 500:
+            continue
+        inner = cv2.erode(water, kernel).astype(bool)
+        ring = (cv2.dilate(water, kernel, iterations=2) - cv2.dilate(water, kernel)).astype(bool)
+        ring &= (lab != 255) & (lab != 5)
+        land = (lab != 0) & (lab != 5) & (lab != 255)
+        step = kelvin[inner].mean() - kelvin[ring].mean()
+        assert kelvin[inner].std() < 0.6, f.name  # nearly uniform water (vignetting, slow drift)
+        assert step > 2.0, f.name  # warm water, cooler banks (evening)
+        assert kelvin[land].std() > 2 * kelvin[inner].std()  # land: several classes, texture
+        checked += 1
+    assert checked >= 2
