@@ -154,7 +154,8 @@ def campaign_flow(
     run_record = {"campaign": campaign_dir, "out": str(out_dir), "settings": settings_dict,
                   "terrain": terrain_dir, "fingerprint": fingerprint, "mlflow_run_id": parent,
                   "mlflow_tracking_uri": tracking.tracking_uri() if track else None,
-                  "config": json.loads(config.model_dump_json())}
+                  "config": json.loads(config.model_dump_json()),
+                  "terrain_info": json.loads((Path(terrain_dir) / "terrain.json").read_text())}
     write_json(layout.run_record, run_record)
     write_json(layout.metrics, result)
     if parent:
