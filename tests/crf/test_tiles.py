@@ -121,3 +121,16 @@ def test_refine_raster_cached_reuses_and_keys_on_inputs(tmp_path):
     # descriptive preset keys do not matter
     assert refine_cache_key(inputs, PARAMS.with_values(name="renamed", extra={"source": "x"}), 64,
                             None) == refine_cache_key(inputs, PARAMS, 64, None)
+
+
+@pytest.mark.slow  # a separately started 2-process Dask cluster
+def test_existing_cluster_by_address_gives_the_same_raster(tmp_path):
+    from distributed import LocalCluster
+
+    _, inputs = make_scene(tmp_path)
+    local = refine_raster(inputs, PARAMS, tmp_path / "local.tif", tile=64, n_workers=1, processes=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = refine_raster(inputs, PARAMS, tmp_path / "remote.tif", tile=64, scheduler=cluster.scheduler_address)
+    assert remote.tiles == local.tiles == 16
+    with rasterio.open(local.path) as a, rasterio.open(remote.path) as b:
+        np.testing.assert_array_equal(a.read(1), b.read(1))

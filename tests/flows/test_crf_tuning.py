@@ -65,3 +65,34 @@ def test_tuning_flow_runs_a_real_study(campaign_rasters):
     exp = parent.info.experiment_id
     children = c.search_runs([exp], f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
     assert len(children) == 6 and all("boundary_loss" in r.data.metrics for r in children)
+
+
+@pytest.mark.slow  # about 40 s: a PostgreSQL server, a separately started Dask scheduler
+def test_tuning_flow_on_postgresql_and_an_existing_dask_cluster(campaign_rasters):
+    """The study in a real PostgreSQL database, trials on a cluster given by its address."""
+    import importlib.util
+    from pathlib import Path
+
+    from distributed import LocalCluster
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location("stac_server_pg", root / "scripts" / "stac_server.py")
+    stac_server = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(stac_server)
+    d = campaign_rasters
+    pg = stac_server.Postgres()
+    pg.start()
+    try:
+        storage = pg.dsn.replace("postgresql://", "postgresql+psycopg://")
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+            summary = crf_tuning_flow(
+                str(d / "dw.tif"), str(d / "img.tif"), str(d / "truth.tif"), bands=(1, 2, 3),
+                band_names=("red", "green", "blue"), out=str(d / "tuning-pg"), n_trials=4, parallel=2,
+                window_size=128, n_windows=2, study_name="pg", confidence=0.7, storage=storage,
+                scheduler=cluster.scheduler_address,
+            )
+        study = optuna.load_study(study_name="pg", storage=storage)
+        assert len(study.trials) == 4 and all(t.state.name == "COMPLETE" for t in study.trials)
+        assert summary["best"]["boundary_loss"] == pytest.approx(study.best_value)
+    finally:
+        pg.stop()
