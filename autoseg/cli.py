@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -18,7 +18,7 @@ app = typer.Typer(
 )
 
 
-class RefinerName(str, Enum):
+class RefinerName(StrEnum):
     """Refiners the CLI offers."""
 
     slic = "slic"
@@ -28,7 +28,7 @@ class RefinerName(str, Enum):
     crf = "crf"
 
 
-class ClassSetName(str, Enum):
+class ClassSetName(StrEnum):
     """Evaluation class sets."""
 
     cm6 = "cm6"
@@ -49,11 +49,19 @@ def _fail(message: str) -> None:
 
 @app.command()
 def run(
-    campaign: Annotated[Path, typer.Argument(help="campaign folder (campaign.yaml + trajectories/)")],
+    campaign: Annotated[
+        Path, typer.Argument(help="campaign folder (campaign.yaml + trajectories/)")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
-    refiner: Annotated[RefinerName, typer.Option(help="projected-label refinement")] = RefinerName.slic,
-    class_set: Annotated[ClassSetName, typer.Option(help="class set of labels and metrics")] = ClassSetName.cm6,
-    trajectory: Annotated[list[str] | None, typer.Option(help="only this trajectory (repeatable)")] = None,
+    refiner: Annotated[
+        RefinerName, typer.Option(help="projected-label refinement")
+    ] = RefinerName.slic,
+    class_set: Annotated[
+        ClassSetName, typer.Option(help="class set of labels and metrics")
+    ] = ClassSetName.cm6,
+    trajectory: Annotated[
+        list[str] | None, typer.Option(help="only this trajectory (repeatable)")
+    ] = None,
     batch_size: Annotated[int, typer.Option(min=1, help="frames per Prefect task")] = 8,
     workers: Annotated[int, typer.Option(min=1, help="concurrent frame batches")] = 2,
     dask: Annotated[
@@ -85,9 +93,16 @@ def run(
         Progress.install(bar)
         try:
             result = campaign_flow(
-                str(campaign), str(out), refiner=refiner.value, class_set=class_set.value,
-                trajectories=trajectory, batch_size=batch_size, workers=workers, track=mlflow,
-                refiner_options=refiner_options, dask_address=dask,
+                str(campaign),
+                str(out),
+                refiner=refiner.value,
+                class_set=class_set.value,
+                trajectories=trajectory,
+                batch_size=batch_size,
+                workers=workers,
+                track=mlflow,
+                refiner_options=refiner_options,
+                dask_address=dask,
             )
         except CampaignError as exc:
             _fail(str(exc))
@@ -124,9 +139,15 @@ def _print_result(result: dict, out: Path) -> None:
                 f"{kind:>9} mIoU ({cs}): dataset {r['dataset_miou']:.3f}, trajectory-averaged "
                 f"{r['trajectory_averaged_miou']:.3f}"
             )
-    typer.echo(f"\nlabels:   {out}/<trajectory>/labels/*.png (refined), projected/*.png (raw projection)")
-    typer.echo(f"overlays: {out}/<trajectory>/overlays/*.png   samples: {out}/<trajectory>/samples.png")
-    typer.echo(f"metrics:  {out}/metrics.json, {out}/<trajectory>/metrics.json, legend {out}/legend.png")
+    typer.echo(
+        f"\nlabels:   {out}/<trajectory>/labels/*.png (refined), projected/*.png (raw projection)"
+    )
+    typer.echo(
+        f"overlays: {out}/<trajectory>/overlays/*.png   samples: {out}/<trajectory>/samples.png"
+    )
+    typer.echo(
+        f"metrics:  {out}/metrics.json, {out}/<trajectory>/metrics.json, legend {out}/legend.png"
+    )
     if result.get("mlflow"):
         typer.echo(f"MLflow:   {result['mlflow']}")
 
@@ -151,8 +172,10 @@ def validate(
     typer.echo(f"campaign {camp.config.name}: {site.crs}, {len(camp.trajectories)} trajectories")
     for t in camp.trajectories:
         labelled = sum(f.label_path is not None for f in t.frames)
-        typer.echo(f"  {t.id}: {len(t.frames)} frames ({labelled} with ground truth), {len(t.poses.t)} poses, "
-                   f"{len(t.skipped)} skipped")
+        typer.echo(
+            f"  {t.id}: {len(t.frames)} frames ({labelled} with ground truth), {len(t.poses.t)} poses, "
+            f"{len(t.skipped)} skipped"
+        )
         for s in t.skipped:
             typer.echo(f"    skip: {s.reason}")
 
@@ -172,8 +195,12 @@ def synth(
 
 @app.command()
 def demo(
-    workdir: Annotated[Path, typer.Option(help="where the demo campaign and outputs go")] = Path("demo"),
-    refiner: Annotated[RefinerName, typer.Option(help="projected-label refinement")] = RefinerName.slic,
+    workdir: Annotated[Path, typer.Option(help="where the demo campaign and outputs go")] = Path(
+        "demo"
+    ),
+    refiner: Annotated[
+        RefinerName, typer.Option(help="projected-label refinement")
+    ] = RefinerName.slic,
 ) -> None:
     """Generate the demo campaign (once) and label it."""
     from autoseg.synth import generate_campaign
@@ -182,27 +209,54 @@ def demo(
     if not (campaign / "campaign.yaml").exists():
         typer.echo(f"generating the demo campaign in {campaign} ...")
         generate_campaign(campaign, seed=0, preset="demo")
-    run(campaign, workdir / "out", refiner=refiner, class_set=ClassSetName.cm6, trajectory=None,
-        batch_size=8, workers=2, dask=None, mlflow=True, option=None, verbose=False)
+    run(
+        campaign,
+        workdir / "out",
+        refiner=refiner,
+        class_set=ClassSetName.cm6,
+        trajectory=None,
+        batch_size=8,
+        workers=2,
+        dask=None,
+        mlflow=True,
+        option=None,
+        verbose=False,
+    )
 
 
 @app.command()
 def serve(
-    home: Annotated[Path, typer.Option(help="state folder (databases, artifacts, logs, inbox, outputs)")] = Path(".autoseg"),
+    home: Annotated[
+        Path, typer.Option(help="state folder (databases, artifacts, logs, inbox, outputs)")
+    ] = Path(".autoseg"),
     host: Annotated[str, typer.Option(help="interface the servers bind")] = "127.0.0.1",
     prefect_port: Annotated[int, typer.Option(help="Prefect server port (UI + API)")] = 4200,
     mlflow_port: Annotated[int, typer.Option(help="MLflow server port")] = 5000,
-    inbox: Annotated[Path | None, typer.Option(help="folder the inbox flow scans (default HOME/inbox)")] = None,
-    outputs: Annotated[Path | None, typer.Option(help="outputs of inbox runs (default HOME/outputs)")] = None,
-    inbox_cron: Annotated[str, typer.Option(help="the inbox flow's cron schedule (UTC)")] = "*/2 * * * *",
+    inbox: Annotated[
+        Path | None, typer.Option(help="folder the inbox flow scans (default HOME/inbox)")
+    ] = None,
+    outputs: Annotated[
+        Path | None, typer.Option(help="outputs of inbox runs (default HOME/outputs)")
+    ] = None,
+    inbox_cron: Annotated[
+        str, typer.Option(help="the inbox flow's cron schedule (UTC)")
+    ] = "*/2 * * * *",
     worker: Annotated[bool, typer.Option(help="start a process worker")] = True,
 ) -> None:
     """Start the Prefect server + worker + deployments and the MLflow server; Ctrl-C stops all."""
     from autoseg.serve import StackConfig, StackError
     from autoseg.serve import serve as run_stack
 
-    config = StackConfig(home=home, host=host, prefect_port=prefect_port, mlflow_port=mlflow_port, inbox=inbox,
-                         outputs=outputs, inbox_cron=inbox_cron, worker=worker)
+    config = StackConfig(
+        home=home,
+        host=host,
+        prefect_port=prefect_port,
+        mlflow_port=mlflow_port,
+        inbox=inbox,
+        outputs=outputs,
+        inbox_cron=inbox_cron,
+        worker=worker,
+    )
     try:
         run_stack(config, echo=typer.echo)
     except StackError as exc:
@@ -211,7 +265,9 @@ def serve(
 
 @app.command()
 def report(
-    out: Annotated[Path, typer.Argument(help="output folder of a campaign run (holds metrics.json)")],
+    out: Annotated[
+        Path, typer.Argument(help="output folder of a campaign run (holds metrics.json)")
+    ],
 ) -> None:
     """Write OUT/report.html (per-trajectory mIoU table, plots, samples, configuration)."""
     from autoseg.report import write_report

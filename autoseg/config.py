@@ -104,7 +104,9 @@ class SourceConfig(BaseModel):
     @model_validator(mode="after")
     def _local_needs_path(self) -> SourceConfig:
         if self.provider == "local" and not self.path:
-            raise ValueError("provider 'local' needs `path:` (a GeoTIFF/COG, relative to the campaign)")
+            raise ValueError(
+                "provider 'local' needs `path:` (a GeoTIFF/COG, relative to the campaign)"
+            )
         return self
 
 
@@ -125,7 +127,9 @@ class LandcoverSource(SourceConfig):
     @classmethod
     def _known_scheme(cls, value: str | None) -> str | None:
         if value is not None and value not in classes.scheme_names():
-            raise ValueError(f"unknown land cover scheme {value!r}; known: {classes.scheme_names()}")
+            raise ValueError(
+                f"unknown land cover scheme {value!r}; known: {classes.scheme_names()}"
+            )
         return value
 
 
@@ -159,7 +163,9 @@ class LabelsConfig(_Strict):
                 if not 0 <= cid < 255:
                     raise ValueError(f"label id {cid} must lie in 0..254 (255 is ignore)")
                 if name != "ignore" and name not in cm6.names:
-                    raise ValueError(f"mapping {cid}: {name!r} is not a CM-6 class {list(cm6.names)}")
+                    raise ValueError(
+                        f"mapping {cid}: {name!r} is not a CM-6 class {list(cm6.names)}"
+                    )
         return self
 
     def lookup_table(self, class_set: str) -> np.ndarray:
@@ -318,7 +324,9 @@ def parse_config(text: str, source: str = CONFIG_NAME) -> CampaignConfig:
         where = f"{source}:{mark.line + 1}" if mark else source
         raise CampaignError(f"{where}: not valid YAML ({exc}); fix the syntax") from exc
     if not isinstance(data, dict):
-        raise CampaignError(f"{source}: expected a mapping of keys (name, camera, poses, sources, ...)")
+        raise CampaignError(
+            f"{source}: expected a mapping of keys (name, camera, poses, sources, ...)"
+        )
     try:
         return CampaignConfig.model_validate(data)
     except ValidationError as exc:
@@ -350,7 +358,9 @@ def load_config(path: str | Path) -> CampaignConfig:
     return parse_config(path.read_text(), source=str(path))
 
 
-def with_source_overrides(config: CampaignConfig, overrides: dict[str, Any] | None) -> CampaignConfig:
+def with_source_overrides(
+    config: CampaignConfig, overrides: dict[str, Any] | None
+) -> CampaignConfig:
     """``config`` with ``sources`` layers replaced or amended by ``overrides`` (validated).
 
     ``overrides`` maps a layer (``landcover``, ``elevation``, ``imagery``) to a mapping; a mapping
@@ -362,9 +372,13 @@ def with_source_overrides(config: CampaignConfig, overrides: dict[str, Any] | No
     current = config.sources.model_dump(exclude_none=True)
     for layer, value in overrides.items():
         if layer not in ("landcover", "elevation", "imagery"):
-            raise CampaignError(f"sources override: unknown layer {layer!r}; use landcover, elevation or imagery")
+            raise CampaignError(
+                f"sources override: unknown layer {layer!r}; use landcover, elevation or imagery"
+            )
         if not isinstance(value, dict):
-            raise CampaignError(f"sources override {layer}: give a mapping such as {{provider: local, path: ...}}")
+            raise CampaignError(
+                f"sources override {layer}: give a mapping such as {{provider: local, path: ...}}"
+            )
         current[layer] = dict(value) if "provider" in value else {**current.get(layer, {}), **value}
     data = config.model_dump(exclude_none=True)
     data["sources"] = current
@@ -372,6 +386,7 @@ def with_source_overrides(config: CampaignConfig, overrides: dict[str, Any] | No
         return CampaignConfig.model_validate(data)
     except ValidationError as exc:
         problems = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg'].removeprefix('Value error, ')}" for e in exc.errors()
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg'].removeprefix('Value error, ')}"
+            for e in exc.errors()
         )
         raise CampaignError(f"sources override is invalid: {problems}") from None

@@ -51,7 +51,11 @@ class OutputLayout:
         """Whether every image output of a frame exists."""
         return all(
             p.exists()
-            for p in (self.projected(trajectory, stem), self.labels(trajectory, stem), self.overlay(trajectory, stem))
+            for p in (
+                self.projected(trajectory, stem),
+                self.labels(trajectory, stem),
+                self.overlay(trajectory, stem),
+            )
         )
 
     def trajectory_metrics(self, trajectory: str) -> Path:

@@ -107,7 +107,9 @@ class FrameLabeler:
     def project(self, pose: FramePose) -> tuple[np.ndarray, dict[str, float]]:
         """Projected labels (class-set ids, 255 unknown) for a pose, with stage timings."""
         t0 = time.perf_counter()
-        cam_pose = camera_pose(pose.lat, pose.lon, pose.height, pose.q_ned_body, self.mount, self.map_frame)
+        cam_pose = camera_pose(
+            pose.lat, pose.lon, pose.height, pose.q_ned_body, self.mount, self.map_frame
+        )
         mesh = build_mesh(self.terrain, cam_pose, self.camera, self.mesh_spec)
         t1 = time.perf_counter()
         result = self.renderer.render(mesh, cam_pose)
@@ -157,8 +159,14 @@ class FrameOutcome:
 
     def matrices(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The confusion matrices as arrays (None without ground truth)."""
-        cp = None if self.confusion_projected is None else np.asarray(self.confusion_projected, np.int64)
-        cr = None if self.confusion_refined is None else np.asarray(self.confusion_refined, np.int64)
+        cp = (
+            None
+            if self.confusion_projected is None
+            else np.asarray(self.confusion_projected, np.int64)
+        )
+        cr = (
+            None if self.confusion_refined is None else np.asarray(self.confusion_refined, np.int64)
+        )
         return cp, cr
 
 
@@ -200,7 +208,9 @@ def label_frames(
         if record.exists():
             try:
                 data = json.loads(record.read_text())
-                if data.get("fingerprint") == fingerprint and layout.frame_complete(trajectory, frame.stem):
+                if data.get("fingerprint") == fingerprint and layout.frame_complete(
+                    trajectory, frame.stem
+                ):
                     data.pop("fingerprint")
                     outcome = FrameOutcome(**{**data, "status": "reused"})
             except (json.JSONDecodeError, TypeError):
@@ -212,7 +222,8 @@ def label_frames(
                 write_label_png(layout.projected(trajectory, frame.stem), result.projected, scheme)
                 write_label_png(layout.labels(trajectory, frame.stem), result.refined, scheme)
                 write_png_rgb(
-                    layout.overlay(trajectory, frame.stem), overlay(result.thermal8, result.refined, scheme)
+                    layout.overlay(trajectory, frame.stem),
+                    overlay(result.thermal8, result.refined, scheme),
                 )
                 cp = cr = None
                 if truth_lut is not None:

@@ -53,6 +53,7 @@ def _load_triton_first() -> None:
     if importlib.util.find_spec("triton") is not None:
         import triton  # noqa: F401
 
+
 # OpenCV camera (x right, y down, z forward) -> OpenGL camera (x right, y up, z backward)
 _CV_TO_GL = np.diag([1.0, -1.0, -1.0])
 
@@ -374,8 +375,9 @@ class LabelRenderer:
         return RenderResult(labels=labels.reshape(shape), depth=depth.reshape(shape))
 
     @staticmethod
-    def _detail_lookup(terrain, labels: np.ndarray, hit: np.ndarray, col: np.ndarray,
-                       row: np.ndarray) -> None:
+    def _detail_lookup(
+        terrain, labels: np.ndarray, hit: np.ndarray, col: np.ndarray, row: np.ndarray
+    ) -> None:
         """Overwrite ``labels`` with the terrain's detail layer where it holds a known class.
 
         ``col``, ``row``: each pixel's surface point in base land cover pixels; the detail grid is

@@ -34,7 +34,11 @@ from autoseg.sources.base import GeoRaster, GridSpec, LayerKind, LayerRequest, R
 from autoseg.sources.local import LocalSource
 
 #: Default pixel size (m) where neither the campaign nor the source says.
-DEFAULT_RESOLUTION_M: dict[LayerKind, float] = {"landcover": 10.0, "elevation": 10.0, "imagery": 1.0}
+DEFAULT_RESOLUTION_M: dict[LayerKind, float] = {
+    "landcover": 10.0,
+    "elevation": 10.0,
+    "imagery": 1.0,
+}
 
 #: Default date window around the first frame: the land cover / imagery acquisition window.
 DEFAULT_DATE_WINDOW_DAYS = 182
@@ -86,7 +90,9 @@ def open_layer(campaign: Campaign, kind: LayerKind, cfg: SourceConfig) -> Raster
     return open_source(cfg.provider, **options)
 
 
-def _native_footprint(source: RasterSource, crs: str) -> tuple[tuple[float, float, float, float], float] | None:
+def _native_footprint(
+    source: RasterSource, crs: str
+) -> tuple[tuple[float, float, float, float], float] | None:
     """Bounds (in ``crs``) and pixel size in metres of a local raster; None for services."""
     if not isinstance(source, LocalSource):
         return None
@@ -116,7 +122,12 @@ def layer_grid(
     xmin, ymin, xmax, ymax = site.bounds
     if native:
         nb = native[0]
-        xmin, ymin, xmax, ymax = max(xmin, nb[0]), max(ymin, nb[1]), min(xmax, nb[2]), min(ymax, nb[3])
+        xmin, ymin, xmax, ymax = (
+            max(xmin, nb[0]),
+            max(ymin, nb[1]),
+            min(xmax, nb[2]),
+            min(ymax, nb[3]),
+        )
         if xmin >= xmax or ymin >= ymax:
             raise CampaignError(
                 f"{kind} raster {getattr(source, 'path', '')} does not overlap the flights' area "
@@ -154,7 +165,9 @@ def read_layer(campaign: Campaign, site: SiteFrame, kind: LayerKind) -> GeoRaste
             raster.scheme = cfg.scheme
         valid = raster.data[0] != 255
         if not valid.any():
-            raise CampaignError(f"land cover from {cfg.provider} holds no valid pixel over the site")
+            raise CampaignError(
+                f"land cover from {cfg.provider} holds no valid pixel over the site"
+            )
     elif kind == "elevation" and not np.isfinite(raster.data[0]).any():
         raise CampaignError(f"elevation from {cfg.provider} holds no valid pixel over the site")
     return raster
@@ -174,8 +187,17 @@ def _write_geotiff(path, raster: GeoRaster, dtype: str, nodata: float | int) -> 
     try:
         rows, cols = raster.shape
         profile = dict(
-            driver="GTiff", width=cols, height=rows, count=1, dtype=dtype, crs=raster.crs,
-            transform=raster.transform, nodata=nodata, tiled=True, blockxsize=256, blockysize=256,
+            driver="GTiff",
+            width=cols,
+            height=rows,
+            count=1,
+            dtype=dtype,
+            crs=raster.crs,
+            transform=raster.transform,
+            nodata=nodata,
+            tiled=True,
+            blockxsize=256,
+            blockysize=256,
             compress="deflate",
         )
         with rasterio.open(tmp, "w", **profile) as dst:
@@ -241,8 +263,10 @@ def refinement_plan(campaign: Campaign) -> RefinementPlan | None:
             )
         imagery = campaign.resolve(src.path)
     if "://" not in imagery and not imagery.startswith("/vsi") and not Path(imagery).exists():
-        raise CampaignError(f"refinement imagery {imagery} does not exist; fix the path in "
-                            "campaign.yaml (paths are relative to the campaign folder)")
+        raise CampaignError(
+            f"refinement imagery {imagery} does not exist; fix the path in "
+            "campaign.yaml (paths are relative to the campaign folder)"
+        )
     preset = str(cfg.preset)
     if preset.endswith((".yaml", ".yml")):
         preset = campaign.resolve(preset)
@@ -263,8 +287,9 @@ def refinement_plan(campaign: Campaign) -> RefinementPlan | None:
     try:
         classes.lookup_table(scheme_name, CRF_SCHEME)
     except KeyError as exc:
-        raise CampaignError(f"refinement: land cover scheme {scheme_name!r} cannot be refined: "
-                            f"{exc}") from None
+        raise CampaignError(
+            f"refinement: land cover scheme {scheme_name!r} cannot be refined: {exc}"
+        ) from None
     local = lc.provider == "local" and lc.path and not lc.options.get("bands")
     inputs = RasterInputs(
         landcover=campaign.resolve(lc.path) if local else None,  # type: ignore[arg-type]
@@ -289,7 +314,9 @@ def terrain_key(campaign: Campaign, site: SiteFrame) -> str:
         cfg = getattr(campaign.config.sources, kind)
         source = open_layer(campaign, kind, cfg)
         grid = layer_grid(site, kind, cfg, source)
-        request = LayerRequest(kind=kind, grid=grid, date_window=default_date_window(site.first_time))
+        request = LayerRequest(
+            kind=kind, grid=grid, date_window=default_date_window(site.first_time)
+        )
         parts.append(f"{kind}:{source.cache_key(request)}:{grid}:{cfg.scheme}")
     plan = refinement_plan(campaign)
     if plan is not None:
@@ -332,13 +359,21 @@ def refine_detail(
         if base_landcover is None:
             raise ValueError("land cover from a service: pass the prepared base_landcover file")
         inputs = dataclasses.replace(inputs, landcover=str(base_landcover))
-    path, result = refine_raster_cached(inputs, plan.params, Path(cache_dir) / "crf",
-                                        tile=plan.tile, halo=plan.halo, scheduler=plan.scheduler)
+    path, result = refine_raster_cached(
+        inputs,
+        plan.params,
+        Path(cache_dir) / "crf",
+        tile=plan.tile,
+        halo=plan.halo,
+        scheduler=plan.scheduler,
+    )
     detail = _read_detail(path, site)
     valid = detail.data[0] != 255
     if not valid.any():
-        raise CampaignError(f"the refined land cover {path} does not overlap the flights' "
-                            "area; check that the imagery covers the site")
+        raise CampaignError(
+            f"the refined land cover {path} does not overlap the flights' "
+            "area; check that the imagery covers the site"
+        )
     meta = {
         "scheme": CRF_SCHEME,
         "file": "detail.tif",
@@ -347,8 +382,11 @@ def refine_detail(
         "reused": result is None,
         "refine_seconds": None if result is None else round(result.seconds, 2),
         "preset": plan.preset,
-        "params": {k: v for k, v in plan.params.to_dict().items()
-                   if k in ("w1", "w2", "theta_alpha", "theta_gamma", "theta_beta", "iterations")},
+        "params": {
+            k: v
+            for k, v in plan.params.to_dict().items()
+            if k in ("w1", "w2", "theta_alpha", "theta_gamma", "theta_beta", "iterations")
+        },
         "imagery": inputs.imagery,
         "bands": list(inputs.bands),
         "tile": plan.tile,
@@ -396,8 +434,13 @@ def prepare_terrain(campaign: Campaign, cache_dir, *, site: SiteFrame | None = N
             _write_geotiff(base_file, landcover, "uint8", 255)
         detail, detail_meta = refine_detail(campaign, site, plan, cache_dir, base_file)
         lut = classes.lookup_table(str(base_scheme), CRF_SCHEME)
-        landcover = GeoRaster(data=lut[landcover.data], transform=landcover.transform,
-                              crs=landcover.crs, nodata=255, scheme=CRF_SCHEME)
+        landcover = GeoRaster(
+            data=lut[landcover.data],
+            transform=landcover.transform,
+            crs=landcover.crs,
+            nodata=255,
+            scheme=CRF_SCHEME,
+        )
         _write_geotiff(folder / "detail.tif", detail, "uint8", 255)
     _write_geotiff(folder / "landcover.tif", landcover, "uint8", 255)
     _write_geotiff(folder / "elevation.tif", elevation, "float32", float("nan"))
@@ -437,7 +480,10 @@ def load_prepared_terrain(folder):
         with rasterio.open(folder / f"{kind}.tif") as ds:
             data = ds.read(1)
             rasters[kind] = GeoRaster(
-                data=data[None], transform=ds.transform, crs=meta["crs"], nodata=ds.nodata,
+                data=data[None],
+                transform=ds.transform,
+                crs=meta["crs"],
+                nodata=ds.nodata,
                 scheme=meta["landcover_scheme"] if kind != "elevation" else None,
             )
     terrain = SemanticTerrain.from_rasters(

@@ -241,12 +241,7 @@ class SemanticTerrain:
         b, hmax, hmin = self._height_blocks
         t = self.elevation_transform
         rows, cols = self.elevation.shape
-        if (
-            e_max < t.c
-            or e_min > t.c + cols * t.a
-            or n_min > t.f
-            or n_max < t.f + rows * t.e
-        ):
+        if e_max < t.c or e_min > t.c + cols * t.a or n_min > t.f or n_max < t.f + rows * t.e:
             return float("nan"), float("nan")
         c0 = int(np.clip(np.floor((e_min - t.c) / t.a / b), 0, hmax.shape[1] - 1))
         c1 = int(np.clip(np.floor((e_max - t.c) / t.a / b), 0, hmax.shape[1] - 1))

@@ -50,13 +50,30 @@ def write_scene(folder: Path, size: int, seed: int = 0) -> dict[str, str]:
         "dw_probs": folder / "dw_10m_probs.tif",
         "truth": folder / "truth_crf7_1m.tif",
     }
-    rasters.write_geotiff(files["imagery"], rasters.naip(fine, seed), fine.transform, crs, None,
-                          ("red", "green", "blue", "nir"))
+    rasters.write_geotiff(
+        files["imagery"],
+        rasters.naip(fine, seed),
+        fine.transform,
+        crs,
+        None,
+        ("red", "green", "blue", "nir"),
+    )
     rasters.write_geotiff(files["dw"], label, dw_t, crs, 255, ("label",))
-    rasters.write_geotiff(files["dw_probs"], np.concatenate([prob, label[None].astype(np.float32)]),
-                          dw_t, crs, np.nan, (*rasters.DW_BANDS, "label"))
-    rasters.write_geotiff(files["truth"], classes.map_labels(fine.dw, "dynamic-world", "crf7"),
-                          fine.transform, crs, 255)
+    rasters.write_geotiff(
+        files["dw_probs"],
+        np.concatenate([prob, label[None].astype(np.float32)]),
+        dw_t,
+        crs,
+        np.nan,
+        (*rasters.DW_BANDS, "label"),
+    )
+    rasters.write_geotiff(
+        files["truth"],
+        classes.map_labels(fine.dw, "dynamic-world", "crf7"),
+        fine.transform,
+        crs,
+        255,
+    )
     return {k: str(v) for k, v in files.items()}
 
 
@@ -101,8 +118,10 @@ def main() -> None:
         t0 = time.perf_counter()
         dense_crf(probs, data["image"], params)
         dt = time.perf_counter() - t0
-        print(f"throughput (7 classes, 5 iterations, 4 bands, 1024x1024, 1 core): "
-              f"{1024 * 1024 / dt / 1e6:.3f} Mpx/s/core ({dt:.2f} s)")
+        print(
+            f"throughput (7 classes, 5 iterations, 4 bands, 1024x1024, 1 core): "
+            f"{1024 * 1024 / dt / 1e6:.3f} Mpx/s/core ({dt:.2f} s)"
+        )
 
         # peak memory of one worker on one default window
         halo = default_halo(params, a.tile)
@@ -113,8 +132,10 @@ def main() -> None:
         proc.start()
         base, peak = q.get()
         proc.join()
-        print(f"peak RSS of one worker, window {side}x{side} (tile {a.tile} + 2 x halo {halo}): "
-              f"{peak / 1024:.0f} MiB (process before the CRF: {base / 1024:.0f} MiB)")
+        print(
+            f"peak RSS of one worker, window {side}x{side} (tile {a.tile} + 2 x halo {halo}): "
+            f"{peak / 1024:.0f} MiB (process before the CRF: {base / 1024:.0f} MiB)"
+        )
 
         # scaling on size x size
         if not a.skip_scaling:
@@ -122,11 +143,12 @@ def main() -> None:
             _crop(files["imagery"], sub, a.size)
             scaled = RasterInputs(files["dw"], str(sub), bands=(1, 2, 3, 4))
             for n in (1, 2):
-                r = refine_raster(scaled, params, folder / f"out_{n}.tif", tile=a.tile,
-                                  n_workers=n)
-                print(f"{a.size}x{a.size}, tile {a.tile}, halo {r.halo}, {r.tiles} tiles, "
-                      f"{n} worker(s): {r.seconds:.1f} s "
-                      f"({a.size * a.size / r.seconds / 1e6:.3f} Mpx/s)")
+                r = refine_raster(scaled, params, folder / f"out_{n}.tif", tile=a.tile, n_workers=n)
+                print(
+                    f"{a.size}x{a.size}, tile {a.tile}, halo {r.halo}, {r.tiles} tiles, "
+                    f"{n} worker(s): {r.seconds:.1f} s "
+                    f"({a.size * a.size / r.seconds / 1e6:.3f} Mpx/s)"
+                )
 
         # tiling overhead versus one pass
         s = a.overhead_size
@@ -146,9 +168,11 @@ def main() -> None:
         from autoseg.crf.dense import labels_from_marginals
 
         differ = float(np.mean(labels_from_marginals(q_one, valid) != tiled))
-        print(f"tiling overhead {s}x{s}: one pass {one:.1f} s, tiled (tile {a.tile}, halo "
-              f"{r.halo}, {r.tiles} tiles, 1 worker) {r.seconds:.1f} s -> x{r.seconds / one:.2f}; "
-              f"labels differ on {100 * differ:.3f}% of pixels")
+        print(
+            f"tiling overhead {s}x{s}: one pass {one:.1f} s, tiled (tile {a.tile}, halo "
+            f"{r.halo}, {r.tiles} tiles, 1 worker) {r.seconds:.1f} s -> x{r.seconds / one:.2f}; "
+            f"labels differ on {100 * differ:.3f}% of pixels"
+        )
 
 
 def _crop(src_path: str, dst_path: Path, size: int) -> None:

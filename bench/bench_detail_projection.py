@@ -89,15 +89,21 @@ def main() -> None:
                 times[name].append(time.perf_counter() - t0)
                 if name == "detail":
                     detail_px.append(np.isin(out.labels, (3,)).mean())
-    print(f"detail layer {nd} x {nd} px at 1 m ({detail.nbytes / 2**20:.0f} MiB), generated in "
-          f"{t_gen:.1f} s; known_detail (once per terrain): {t_known * 1e3:.0f} ms")
+    print(
+        f"detail layer {nd} x {nd} px at 1 m ({detail.nbytes / 2**20:.0f} MiB), generated in "
+        f"{t_gen:.1f} s; known_detail (once per terrain): {t_known * 1e3:.0f} ms"
+    )
     for name, v in times.items():
         v = np.asarray(v) * 1e3
-        print(f"mesh + render, {name:>6} terrain: median {np.median(v):6.1f} ms   "
-              f"p90 {np.percentile(v, 90):6.1f} ms")
+        print(
+            f"mesh + render, {name:>6} terrain: median {np.median(v):6.1f} ms   "
+            f"p90 {np.percentile(v, 90):6.1f} ms"
+        )
     d = np.asarray(times["detail"]) - np.asarray(times["base"])
-    print(f"per-frame cost of the detail layer: median {np.median(d) * 1e3:+.1f} ms; frames show "
-          f"the detail-only class on {100 * np.mean(detail_px):.0f}% of pixels on average")
+    print(
+        f"per-frame cost of the detail layer: median {np.median(d) * 1e3:+.1f} ms; frames show "
+        f"the detail-only class on {100 * np.mean(detail_px):.0f}% of pixels on average"
+    )
     print(f"load average: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 
 

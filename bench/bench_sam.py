@@ -103,12 +103,15 @@ def cpu_bench(args) -> None:
     frame = thermal_like(0)
     with tempfile.TemporaryDirectory() as tmp:
         ck = write_tiny_sam_checkpoint(Path(tmp) / "tiny.pth")
-        gen = SamGenerator(ck, architecture=TINY_SAM, points_per_side=TINY_POINTS_PER_SIDE,
-                           device="cpu")
+        gen = SamGenerator(
+            ck, architecture=TINY_SAM, points_per_side=TINY_POINTS_PER_SIDE, device="cpu"
+        )
         s = timed(lambda: gen.generate(frame), "cpu", args.repeat)
         n = gen.generate(frame).count
-        print(f"tiny SAM ({TINY_POINTS_PER_SIDE}x{TINY_POINTS_PER_SIDE} points), CPU "
-              f"{args.threads} threads: {s:.2f} s per {W}x{H} frame ({n} masks)")
+        print(
+            f"tiny SAM ({TINY_POINTS_PER_SIDE}x{TINY_POINTS_PER_SIDE} points), CPU "
+            f"{args.threads} threads: {s:.2f} s per {W}x{H} frame ({n} masks)"
+        )
     model = build_sam_model(SAM_ARCHITECTURES["vit_b"])
     from segment_anything.utils.transforms import ResizeLongestSide
 
@@ -128,32 +131,53 @@ def cuda_bench(args) -> None:
         torch.save(build_sam_model(SAM_ARCHITECTURES[args.model]).state_dict(), ck)
         results = {}
         for prec in ("fp32", "bf16", "fp16"):
-            gen = SamGenerator(ck, model_type=args.model, device="cuda", precision=prec,
-                               points_per_batch=64, **KEEP_ALL)
+            gen = SamGenerator(
+                ck,
+                model_type=args.model,
+                device="cuda",
+                precision=prec,
+                points_per_batch=64,
+                **KEEP_ALL,
+            )
             for b in (1, 4):
-                print(f"{args.model} encoder {prec:4s} batch {b}: "
-                      f"{encoder_s(gen, frames, b, args.repeat) * 1e3:7.1f} ms per frame")
+                print(
+                    f"{args.model} encoder {prec:4s} batch {b}: "
+                    f"{encoder_s(gen, frames, b, args.repeat) * 1e3:7.1f} ms per frame"
+                )
             run, box = decode(gen, frames[0])
             run()
             results[prec] = box["seg"]
         for prec in ("bf16", "fp16"):
             agree = agreement(results["fp32"], results[prec])
-            print(f"mask agreement fp32 vs {prec} encoder (keep-all, "
-                  f"{results['fp32'].count} masks): {agree:.3f}")
+            print(
+                f"mask agreement fp32 vs {prec} encoder (keep-all, "
+                f"{results['fp32'].count} masks): {agree:.3f}"
+            )
         for thresholds, extra in (("SAM defaults", {}), ("keep-all", KEEP_ALL)):
             for ppb in (64, 256, 1024):
                 for dprec in ("fp32", "bf16"):
-                    gen = SamGenerator(ck, model_type=args.model, device="cuda", precision="bf16",
-                                       decoder_precision=dprec, points_per_batch=ppb, **extra)
+                    gen = SamGenerator(
+                        ck,
+                        model_type=args.model,
+                        device="cuda",
+                        precision="bf16",
+                        decoder_precision=dprec,
+                        points_per_batch=ppb,
+                        **extra,
+                    )
                     run, box = decode(gen, frames[0])
                     s = timed(run, "cuda", args.repeat)
-                    print(f"decoding 32x32 points, {thresholds:12s} points_per_batch {ppb:4d} "
-                          f"decoder {dprec}: {s * 1e3:7.1f} ms per frame "
-                          f"({box['seg'].count} masks)")
+                    print(
+                        f"decoding 32x32 points, {thresholds:12s} points_per_batch {ppb:4d} "
+                        f"decoder {dprec}: {s * 1e3:7.1f} ms per frame "
+                        f"({box['seg'].count} masks)"
+                    )
         gen = SamGenerator(ck, model_type=args.model, device="cuda", batch_size=4)
         s = timed(lambda: gen.generate_batch(frames), "cuda", 1) / len(frames)
-        print(f"end to end (defaults: bf16 encoder batch 4, fp32 decoder, 256 per batch): "
-              f"{s:.3f} s per frame over {len(frames)} frames")
+        print(
+            f"end to end (defaults: bf16 encoder batch 4, fp32 decoder, 256 per batch): "
+            f"{s:.3f} s per frame over {len(frames)} frames"
+        )
 
 
 def main() -> None:

@@ -43,23 +43,37 @@ def main() -> None:
     camp = load_campaign(campaign)
     traj = args.trajectory or camp.trajectories[0].id
     n = len(next(t for t in camp.trajectories if t.id == traj).frames)
-    print(f"{camp.config.name} / {traj}: {n} frames of {camp.config.camera.width}x{camp.config.camera.height}, "
-          f"{args.workers} workers\n")
+    print(
+        f"{camp.config.name} / {traj}: {n} frames of {camp.config.camera.width}x{camp.config.camera.height}, "
+        f"{args.workers} workers\n"
+    )
     print("| refiner | wall s | frames/s | mesh ms | render ms | preprocess ms | refine ms |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     # warm the terrain cache and Prefect's embedded server once
-    campaign_flow(str(campaign), str(work / "warm"), refiner="none", trajectories=[traj], track=False)
+    campaign_flow(
+        str(campaign), str(work / "warm"), refiner="none", trajectories=[traj], track=False
+    )
     for refiner in args.refiners.split(","):
         out = work / f"out-{refiner}"
         t0 = time.perf_counter()
-        campaign_flow(str(campaign), str(out), refiner=refiner, trajectories=[traj], workers=args.workers,
-                      track=False)
+        campaign_flow(
+            str(campaign),
+            str(out),
+            refiner=refiner,
+            trajectories=[traj],
+            workers=args.workers,
+            track=False,
+        )
         wall = time.perf_counter() - t0
         recs = [json.loads(p.read_text()) for p in (out / traj / "frames").glob("*.json")]
-        med = {k: 1000 * float(np.median([r["timings"][k] for r in recs]))
-               for k in ("mesh_s", "render_s", "preprocess_s", "refine_s")}
-        print(f"| {refiner} | {wall:.1f} | {n / wall:.2f} | {med['mesh_s']:.1f} | {med['render_s']:.1f} | "
-              f"{med['preprocess_s']:.1f} | {med['refine_s']:.1f} |")
+        med = {
+            k: 1000 * float(np.median([r["timings"][k] for r in recs]))
+            for k in ("mesh_s", "render_s", "preprocess_s", "refine_s")
+        }
+        print(
+            f"| {refiner} | {wall:.1f} | {n / wall:.2f} | {med['mesh_s']:.1f} | {med['render_s']:.1f} | "
+            f"{med['preprocess_s']:.1f} | {med['refine_s']:.1f} |"
+        )
     print("\nwall time includes Prefect task scheduling, reading frames and writing all outputs")
 
 

@@ -48,59 +48,124 @@ def landcover_table(a: argparse.Namespace) -> None:
             shape = (img.height, img.width)
         w = a.window
         tune_w = sample_windows(shape, w, a.tune_windows, seed=a.seed)
-        all_w = [Window(r * w, c * w, w, w) for r in range(shape[0] // w)
-                 for c in range(shape[1] // w)]
+        all_w = [
+            Window(r * w, c * w, w, w) for r in range(shape[0] // w) for c in range(shape[1] // w)
+        ]
         eval_w = [x for x in all_w if x not in tune_w]
         rows = []
-        for label, bands, presets in (("RGB", (1, 2, 3), ("rgb", "rgb-wce")),
-                                      ("RGB-NIR", (1, 2, 3, 4), ("rgbnir",))):
+        for label, bands, presets in (
+            ("RGB", (1, 2, 3), ("rgb", "rgb-wce")),
+            ("RGB-NIR", (1, 2, 3, 4), ("rgbnir",)),
+        ):
             inputs = RasterInputs(files["dw_probs"], files["imagery"], bands=bands)
             test = load_samples(inputs, files["truth"], eval_w, "crf7")
             if label == "RGB":
                 rows.append(("None", "-", evaluate(None, test)))
             for p in presets:
-                rows.append((label + (" (WCE)" if p == "rgb-wce" else ""), f"paper preset {p}",
-                             evaluate(load_preset(p), test)))
-            for objective in (("boundary", "wce") if label == "RGB" else ("boundary",)):
+                rows.append(
+                    (
+                        label + (" (WCE)" if p == "rgb-wce" else ""),
+                        f"paper preset {p}",
+                        evaluate(load_preset(p), test),
+                    )
+                )
+            for objective in ("boundary", "wce") if label == "RGB" else ("boundary",):
                 s = crf_tuning_flow(
-                    files["dw_probs"], files["imagery"], files["truth"], bands=bands,
-                    out=str(folder / "tuning"), n_trials=a.trials, parallel=a.parallel,
-                    objective=objective, window_size=w, n_windows=a.tune_windows, seed=a.seed,
-                    study_name=f"{label.lower()}-{objective}", start_presets=presets[:1],
+                    files["dw_probs"],
+                    files["imagery"],
+                    files["truth"],
+                    bands=bands,
+                    out=str(folder / "tuning"),
+                    n_trials=a.trials,
+                    parallel=a.parallel,
+                    objective=objective,
+                    window_size=w,
+                    n_windows=a.tune_windows,
+                    seed=a.seed,
+                    study_name=f"{label.lower()}-{objective}",
+                    start_presets=presets[:1],
                 )
                 best = load_preset(s["preset"])
-                rows.append((label + (" (WCE)" if objective == "wce" else ""),
-                             f"tuned ({objective}, {s['n_trials']} trials)", evaluate(best, test),
-                             best))
-        print(f"\nsynth world seed {a.seed}, {a.size} m at 1 m; tuned on {len(tune_w)} windows of "
-              f"{w} px, evaluated on the other {len(eval_w)}; Dynamic-World-like probabilities\n")
-        print("| CRF cond. source | parameters | boundary loss | mIoU | w1 | w2 | theta_gamma | "
-              "theta_alpha | theta_beta |")
+                rows.append(
+                    (
+                        label + (" (WCE)" if objective == "wce" else ""),
+                        f"tuned ({objective}, {s['n_trials']} trials)",
+                        evaluate(best, test),
+                        best,
+                    )
+                )
+        print(
+            f"\nsynth world seed {a.seed}, {a.size} m at 1 m; tuned on {len(tune_w)} windows of "
+            f"{w} px, evaluated on the other {len(eval_w)}; Dynamic-World-like probabilities\n"
+        )
+        print(
+            "| CRF cond. source | parameters | boundary loss | mIoU | w1 | w2 | theta_gamma | "
+            "theta_alpha | theta_beta |"
+        )
         print("|---|---|---|---|---|---|---|---|---|")
         for row in rows:
             name, how, m = row[:3]
-            p = row[3] if len(row) > 3 else (None if name == "None" else load_preset(
-                how.split()[-1]))
-            cols = ["-"] * 5 if p is None else [f"{p.w1:.3g}", f"{p.w2:.3g}",
-                                                f"{p.theta_gamma:.3g}", f"{p.theta_alpha:.3g}",
-                                                " / ".join(f"{t:.3g}" for t in p.theta_beta)]
-            print(f"| {name} | {how} | {m['boundary_loss']:.3f} | {m['miou']:.3f} | "
-                  + " | ".join(cols) + " |")
+            p = (
+                row[3]
+                if len(row) > 3
+                else (None if name == "None" else load_preset(how.split()[-1]))
+            )
+            cols = (
+                ["-"] * 5
+                if p is None
+                else [
+                    f"{p.w1:.3g}",
+                    f"{p.w2:.3g}",
+                    f"{p.theta_gamma:.3g}",
+                    f"{p.theta_alpha:.3g}",
+                    " / ".join(f"{t:.3g}" for t in p.theta_beta),
+                ]
+            )
+            print(
+                f"| {name} | {how} | {m['boundary_loss']:.3f} | {m['miou']:.3f} | "
+                + " | ".join(cols)
+                + " |"
+            )
 
 
 def frames_table(a: argparse.Namespace) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         camp = Path(tmp) / "campaign"
-        subprocess.run([sys.executable, "-m", "autoseg.synth", str(camp), "--seed", str(a.seed),
-                        "--preset", a.preset], check=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "autoseg.synth",
+                str(camp),
+                "--seed",
+                str(a.seed),
+                "--preset",
+                a.preset,
+            ],
+            check=True,
+        )
         print("\n| refiner | class set | projected mIoU | refined mIoU |")
         print("|---|---|---|---|")
         for refiner in a.refiners:
             for cs in a.class_sets:
                 out = Path(tmp) / f"out-{refiner}-{cs}"
-                subprocess.run([sys.executable, "-m", "autoseg.cli", "run", str(camp), "--out",
-                                str(out), "--refiner", refiner, "--class-set", cs], check=True,
-                               stdout=subprocess.DEVNULL)
+                subprocess.run(
+                    [
+                        sys.executable,
+                        "-m",
+                        "autoseg.cli",
+                        "run",
+                        str(camp),
+                        "--out",
+                        str(out),
+                        "--refiner",
+                        refiner,
+                        "--class-set",
+                        cs,
+                    ],
+                    check=True,
+                    stdout=subprocess.DEVNULL,
+                )
                 m = json.loads((out / "metrics.json").read_text())
                 print(f"| {refiner} | {cs} | {_miou(m, 'projected')} | {_miou(m, 'refined')} |")
 

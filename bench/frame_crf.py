@@ -69,14 +69,20 @@ def project_campaign(campaign: Path, cache: Path, max_frames: int = 0) -> list[t
     camera, mount = camera_from_config(camp.config)
     truth_lut = camp.config.labels.lookup_table("cm6")
     out = []
-    with FrameLabeler(terrain, camera, mount, campaign_map_frame(camp),
-                      landcover_scheme=meta["landcover_scheme"],
-                      settings=LabelSettings(refiner="none", class_set="cm6"),
-                      mesh_spec=mesh_spec_from_config(camp.config)) as labeler:
+    with FrameLabeler(
+        terrain,
+        camera,
+        mount,
+        campaign_map_frame(camp),
+        landcover_scheme=meta["landcover_scheme"],
+        settings=LabelSettings(refiner="none", class_set="cm6"),
+        mesh_spec=mesh_spec_from_config(camp.config),
+    ) as labeler:
         for traj in camp.trajectories:
             frames = traj.frames[: max_frames or None]
-            for frame, pose in zip(frames, frame_poses_for(camp, traj, frames, terrain),
-                                   strict=True):
+            for frame, pose in zip(
+                frames, frame_poses_for(camp, traj, frames, terrain), strict=True
+            ):
                 image8 = thermal.preprocess(thermal.read_frame(frame.path))
                 projected, _ = labeler.project(pose)
                 truth = truth_lut[read_label_png(frame.label_path)]
@@ -100,8 +106,10 @@ def tune(a: argparse.Namespace) -> None:
 
     def score(refiner: CRFRefiner | None) -> dict[str, float]:
         """The objective: boundary loss and mIoU averaged over the class sets."""
-        rows = [evaluate_frames(refiner, smp, classes.scheme(cs).num_classes)
-                for cs, smp in sets.items()]
+        rows = [
+            evaluate_frames(refiner, smp, classes.scheme(cs).num_classes)
+            for cs, smp in sets.items()
+        ]
         return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
 
     print(f"{len(frames)} frames of {a.campaign} projected in {time.perf_counter() - t0:.1f} s")
@@ -111,41 +119,63 @@ def tune(a: argparse.Namespace) -> None:
         print(f"{k:>10}: boundary loss {v['boundary_loss']:.4f}  mIoU {v['miou']:.4f}")
     storage = f"sqlite:///{(a.out / 'frame-study.db').resolve()}"
     study = optuna.create_study(
-        storage=storage, study_name=a.study, direction="minimize", load_if_exists=True,
-        sampler=optuna.samplers.TPESampler(seed=a.seed, multivariate=True,
-                                           n_startup_trials=min(10, max(2, a.trials // 3))))
+        storage=storage,
+        study_name=a.study,
+        direction="minimize",
+        load_if_exists=True,
+        sampler=optuna.samplers.TPESampler(
+            seed=a.seed, multivariate=True, n_startup_trials=min(10, max(2, a.trials // 3))
+        ),
+    )
     if not study.trials:
-        study.enqueue_trial(frame_trial_values(start.params, start.min_confidence,
-                                               start.max_confidence, start.boundary_width))
+        study.enqueue_trial(
+            frame_trial_values(
+                start.params, start.min_confidence, start.max_confidence, start.boundary_width
+            )
+        )
     optuna.logging.set_verbosity(optuna.logging.WARNING)
 
     def objective(trial: optuna.Trial) -> float:
         kw = suggest_frame_refiner(trial, iterations=a.iterations)
         res = score(CRFRefiner(**kw))
         trial.set_user_attr("miou", res["miou"])
-        print(f"trial {trial.number:3d}: boundary loss {res['boundary_loss']:.4f}  mIoU "
-              f"{res['miou']:.4f}  " + " ".join(f"{k}={v:.3g}" for k, v in trial.params.items()),
-              flush=True)
+        print(
+            f"trial {trial.number:3d}: boundary loss {res['boundary_loss']:.4f}  mIoU "
+            f"{res['miou']:.4f}  " + " ".join(f"{k}={v:.3g}" for k, v in trial.params.items()),
+            flush=True,
+        )
         return res["loss"]
 
     study.optimize(objective, n_trials=a.trials)
     best = study.best_trial
     kw = suggest_frame_refiner(optuna.trial.FixedTrial(best.params), iterations=a.iterations)
     params = kw["params"]
-    refiner = {k: round(float(kw[k]), 4) for k in ("min_confidence", "max_confidence",
-                                                   "boundary_width")}
+    refiner = {
+        k: round(float(kw[k]), 4) for k in ("min_confidence", "max_confidence", "boundary_width")
+    }
     path = save_preset(
-        params.with_values(extra={"refiner": refiner}), a.out / "thermal-frame.yaml",
+        params.with_values(extra={"refiner": refiner}),
+        a.out / "thermal-frame.yaml",
         description="frame refiner, preprocessed thermal (uint8) as the only band; tuned",
         source=f"bench/frame_crf.py tune: {len(study.trials)} Optuna TPE trials, boundary loss "
-               f"(mean of {'/'.join(a.class_sets)}) on {len(frames)} frames of {a.campaign.name}",
-        objective="boundary", band_units="8-bit preprocessed thermal (0-255)")
-    summary = {"best_trial": best.number, "best_boundary_loss": best.value,
-               "best_miou": best.user_attrs.get("miou"), "baselines": base,
-               "params": params.to_dict(), "refiner": refiner, "trials": len(study.trials)}
+        f"(mean of {'/'.join(a.class_sets)}) on {len(frames)} frames of {a.campaign.name}",
+        objective="boundary",
+        band_units="8-bit preprocessed thermal (0-255)",
+    )
+    summary = {
+        "best_trial": best.number,
+        "best_boundary_loss": best.value,
+        "best_miou": best.user_attrs.get("miou"),
+        "baselines": base,
+        "params": params.to_dict(),
+        "refiner": refiner,
+        "trials": len(study.trials),
+    }
     (a.out / "frame-tuning.json").write_text(json.dumps(summary, indent=2, default=str))
-    print(f"best trial {best.number}: boundary loss {best.value:.4f}, mIoU "
-          f"{best.user_attrs.get('miou'):.4f} -> {path}")
+    print(
+        f"best trial {best.number}: boundary loss {best.value:.4f}, mIoU "
+        f"{best.user_attrs.get('miou'):.4f} -> {path}"
+    )
 
 
 def table(a: argparse.Namespace) -> None:
@@ -155,8 +185,11 @@ def table(a: argparse.Namespace) -> None:
     generators = {name: make_generator(name) for name in ("none", "slic", "felzenszwalb")}
     crfs = {f"crf:{p}": CRFRefiner(preset=p) for p in a.crf_presets}
     names = ["projected", *generators, *crfs]
-    acc = {(r, cs): ConfusionAccumulator(classes.scheme(cs).num_classes)
-           for r in names for cs in a.class_sets}
+    acc = {
+        (r, cs): ConfusionAccumulator(classes.scheme(cs).num_classes)
+        for r in names
+        for cs in a.class_sets
+    }
     bl: dict[tuple[str, str], list[float]] = {k: [] for k in acc}
     secs: dict[str, list[float]] = {r: [] for r in names[1:]}
     downs = {cs: classes.lookup_table("cm6", cs) for cs in a.class_sets}
@@ -178,18 +211,27 @@ def table(a: argparse.Namespace) -> None:
             for name, pred in outs.items():
                 acc[(name, cs)].update(pred, truth)
                 bl[(name, cs)].append(boundary_loss(pred, truth, n))
-    print(f"campaign {camp.config.name}: {len(frames)} frames, "
-          f"{camp.config.camera.width}x{camp.config.camera.height}, poses with the generator's "
-          "EKF-like noise\n")
-    print("| refiner | " + " | ".join(f"{cs.upper()} mIoU | {cs.upper()} boundary loss"
-                                      for cs in a.class_sets) + " |")
+    print(
+        f"campaign {camp.config.name}: {len(frames)} frames, "
+        f"{camp.config.camera.width}x{camp.config.camera.height}, poses with the generator's "
+        "EKF-like noise\n"
+    )
+    print(
+        "| refiner | "
+        + " | ".join(f"{cs.upper()} mIoU | {cs.upper()} boundary loss" for cs in a.class_sets)
+        + " |"
+    )
     print("|---|" + "---:|---:|" * len(a.class_sets))
     for name in names:
-        cells = [f"{acc[(name, cs)].mean_iou():.3f} | {np.mean(bl[(name, cs)]):.3f}"
-                 for cs in a.class_sets]
+        cells = [
+            f"{acc[(name, cs)].mean_iou():.3f} | {np.mean(bl[(name, cs)]):.3f}"
+            for cs in a.class_sets
+        ]
         print(f"| {name} | " + " | ".join(cells) + " |")
-    print("\nmedian seconds per frame and class set: "
-          + ", ".join(f"{k} {np.median(v):.3f}" for k, v in secs.items()))
+    print(
+        "\nmedian seconds per frame and class set: "
+        + ", ".join(f"{k} {np.median(v):.3f}" for k, v in secs.items())
+    )
 
 
 def main() -> None:
@@ -199,8 +241,12 @@ def main() -> None:
     tp.add_argument("--campaign", type=Path, required=True)
     tp.add_argument("--out", type=Path, required=True)
     tp.add_argument("--trials", type=int, default=30)
-    tp.add_argument("--class-sets", nargs="+", default=["cm6", "cm3"],
-                    help="the objective is the mean boundary loss over these class sets")
+    tp.add_argument(
+        "--class-sets",
+        nargs="+",
+        default=["cm6", "cm3"],
+        help="the objective is the mean boundary loss over these class sets",
+    )
     tp.add_argument("--start", default="thermal-frame", help="preset enqueued as trial 0")
     tp.add_argument("--study", default="thermal-frame")
     tp.add_argument("--iterations", type=int, default=5)

@@ -24,8 +24,8 @@ from autoseg.campaign import load_campaign
 from autoseg.metrics import ConfusionAccumulator, summarize
 from autoseg.outputs import read_label_png
 from autoseg.pipeline import FrameLabeler, LabelSettings, camera_from_config, mesh_spec_from_config
-from autoseg.refine.base import vote
-from autoseg.refine.registry import make_generator
+from autoseg.refine.base import MaskGenerator, vote
+from autoseg.refine.registry import VoteRefiner, make_refiner
 from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain
 from tasks.labeling import frame_poses_for
 
@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--campaign", type=Path, help="campaign folder (default: generate one)")
     parser.add_argument("--preset", default="small")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--refiners", default="none,slic,felzenszwalb")
+    parser.add_argument("--refiners", default="none,slic,felzenszwalb,crf")
     parser.add_argument("--max-frames", type=int, default=0, help="per trajectory, 0 = all")
     args = parser.parse_args()
 
@@ -51,15 +51,29 @@ def main() -> None:
     terrain, meta = load_prepared_terrain(prepare_terrain(camp, work / "cache"))
     camera, mount = camera_from_config(camp.config)
     refiners = args.refiners.split(",")
-    generators = {name: make_generator(name) for name in refiners}
+    # mask generators segment once per frame and vote per class set; label refiners (crf) run per set
+    generators = {}
+    for name in refiners:
+        r = make_refiner(name)
+        generators[name] = r.generator if isinstance(r, VoteRefiner) else r
     truth_luts = {cs: camp.config.labels.lookup_table(cs) for cs in SETS}
     down = {cs: classes.lookup_table("cm6", cs) for cs in SETS}
-    acc = {(r, cs, t.id): ConfusionAccumulator(classes.scheme(cs).num_classes)
-           for r in ["projected", *refiners] for cs in SETS for t in camp.trajectories}
+    acc = {
+        (r, cs, t.id): ConfusionAccumulator(classes.scheme(cs).num_classes)
+        for r in ["projected", *refiners]
+        for cs in SETS
+        for t in camp.trajectories
+    }
     times: dict[str, list[float]] = {"project": [], **{r: [] for r in refiners}}
-    with FrameLabeler(terrain, camera, mount, campaign_map_frame(camp), landcover_scheme=meta["landcover_scheme"],
-                      settings=LabelSettings(refiner="none", class_set="cm6"),
-                      mesh_spec=mesh_spec_from_config(camp.config)) as labeler:
+    with FrameLabeler(
+        terrain,
+        camera,
+        mount,
+        campaign_map_frame(camp),
+        landcover_scheme=meta["landcover_scheme"],
+        settings=LabelSettings(refiner="none", class_set="cm6"),
+        mesh_spec=mesh_spec_from_config(camp.config),
+    ) as labeler:
         for traj in camp.trajectories:
             frames = traj.frames[: args.max_frames or None]
             poses = frame_poses_for(camp, traj, frames, terrain)
@@ -75,26 +89,43 @@ def main() -> None:
                     acc[("projected", cs, traj.id)].update(projected[cs], truth[cs])
                 for name, gen in generators.items():
                     t0 = time.perf_counter()
-                    segments = gen.generate(image8)
+                    if isinstance(gen, MaskGenerator):
+                        segments = gen.generate(image8)
+                        refined = {cs: vote(projected[cs], segments) for cs in SETS}
+                    else:
+                        refined = {cs: gen.refine(image8, projected[cs]) for cs in SETS}
                     times[name].append(time.perf_counter() - t0)
                     for cs in SETS:
-                        acc[(name, cs, traj.id)].update(vote(projected[cs], segments), truth[cs])
+                        acc[(name, cs, traj.id)].update(refined[cs], truth[cs])
     n_frames = len(times["project"])
-    print(f"campaign {camp.config.name}: {len(camp.trajectories)} trajectories, {n_frames} frames, "
-          f"{camera.width}x{camera.height}\n")
+    print(
+        f"campaign {camp.config.name}: {len(camp.trajectories)} trajectories, {n_frames} frames, "
+        f"{camera.width}x{camera.height}\n"
+    )
     print("| labels | " + " | ".join(f"{cs.upper()} dataset / traj-avg" for cs in SETS) + " |")
     print("|---|" + "---:|" * len(SETS))
     for r in ["projected", *refiners]:
         cells = []
         for cs in SETS:
-            s = summarize({t.id: acc[(r, cs, t.id)] for t in camp.trajectories}, classes.scheme(cs).names)
+            s = summarize(
+                {t.id: acc[(r, cs, t.id)] for t in camp.trajectories}, classes.scheme(cs).names
+            )
             cells.append(f"{s['dataset_miou']:.3f} / {s['trajectory_averaged_miou']:.3f}")
         label = "projected (none)" if r == "projected" else f"refined: {r}"
         if r != "none":
             print(f"| {label} | " + " | ".join(cells) + " |")
-    print("\nmedian seconds per frame: " + ", ".join(f"{k} {np.median(v):.3f}" for k, v in times.items()))
-    s6 = summarize({t.id: acc[("projected", "cm6", t.id)] for t in camp.trajectories}, classes.scheme("cm6").names)
-    print("projected CM-6 per-class IoU: " + ", ".join(f"{k} {v:.3f}" for k, v in s6["iou"].items() if v is not None))
+    print(
+        "\nmedian seconds per frame (crf: all three class sets): "
+        + ", ".join(f"{k} {np.median(v):.3f}" for k, v in times.items())
+    )
+    s6 = summarize(
+        {t.id: acc[("projected", "cm6", t.id)] for t in camp.trajectories},
+        classes.scheme("cm6").names,
+    )
+    print(
+        "projected CM-6 per-class IoU: "
+        + ", ".join(f"{k} {v:.3f}" for k, v in s6["iou"].items() if v is not None)
+    )
 
 
 if __name__ == "__main__":

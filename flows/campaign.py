@@ -37,9 +37,12 @@ ClassSet = Literal["cm6", "cm5", "cm3"]
 def markdown_table(result: dict, trajectories: list[dict], mlflow_link: str | None) -> str:
     """Per-trajectory mIoU as a markdown table (the Prefect artifact)."""
     cs = result["class_set"]
-    lines = [f"### mIoU per trajectory ({cs}, refiner {result['refiner']})", "",
-             "| trajectory | frames | failed | skipped | projected mIoU | refined mIoU |",
-             "|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"### mIoU per trajectory ({cs}, refiner {result['refiner']})",
+        "",
+        "| trajectory | frames | failed | skipped | projected mIoU | refined mIoU |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
 
     def fmt(t: dict, kind: str) -> str:
         v = t.get(kind, {}).get("miou")
@@ -47,13 +50,17 @@ def markdown_table(result: dict, trajectories: list[dict], mlflow_link: str | No
 
     for t in trajectories:
         f = t["frames"]
-        lines.append(f"| {t['trajectory']} | {f['done']} | {f['failed']} | {f['skipped']} | "
-                     f"{fmt(t, 'projected')} | {fmt(t, 'refined')} |")
+        lines.append(
+            f"| {t['trajectory']} | {f['done']} | {f['failed']} | {f['skipped']} | "
+            f"{fmt(t, 'projected')} | {fmt(t, 'refined')} |"
+        )
     for kind in ("projected", "refined"):
         if kind in result:
             r = result[kind]
-            lines.append(f"\n**{kind}**: dataset mIoU {r['dataset_miou'] or float('nan'):.3f}, "
-                         f"trajectory-averaged {r['trajectory_averaged_miou'] or float('nan'):.3f}")
+            lines.append(
+                f"\n**{kind}**: dataset mIoU {r['dataset_miou'] or float('nan'):.3f}, "
+                f"trajectory-averaged {r['trajectory_averaged_miou'] or float('nan'):.3f}"
+            )
     if mlflow_link:
         lines.append(f"\nMLflow: {mlflow_link}")
     return "\n".join(lines)
@@ -100,7 +107,9 @@ def campaign_flow(
     camp = runtime.campaign(campaign_dir, trajectories)
     config = with_source_overrides(camp.config, sources)  # validated before any work
     ids = [t.id for t in camp.trajectories]
-    logger.info("campaign %s: %d trajectories, %d frames", camp.config.name, len(ids), camp.frame_count)
+    logger.info(
+        "campaign %s: %d trajectories, %d frames", camp.config.name, len(ids), camp.frame_count
+    )
 
     terrain_dir = prepare_terrain_task(campaign_dir, sources)
     options = dict(refiner_options or {})
@@ -114,10 +123,21 @@ def campaign_flow(
     parent = None
     if track:
         params = tracking.flatten(config.model_dump(mode="json", exclude={"synth"}))
-        params.update({"run.refiner": refiner, "run.class_set": class_set, "run.campaign": campaign_dir,
-                       "run.out": str(out_dir), "run.terrain": terrain_dir})
-        parent = tracking.start_run(experiment, f"{camp.config.name}-{refiner}-{class_set}",
-                                    params=params, tags={"autoseg.level": "campaign"})
+        params.update(
+            {
+                "run.refiner": refiner,
+                "run.class_set": class_set,
+                "run.campaign": campaign_dir,
+                "run.out": str(out_dir),
+                "run.terrain": terrain_dir,
+            }
+        )
+        parent = tracking.start_run(
+            experiment,
+            f"{camp.config.name}-{refiner}-{class_set}",
+            params=params,
+            tags={"autoseg.level": "campaign"},
+        )
 
     if dask_address:
         from prefect_dask import DaskTaskRunner
@@ -131,8 +151,15 @@ def campaign_flow(
         for tid in ids:
             summaries.append(
                 trajectory_flow.with_options(task_runner=runner)(
-                    campaign_dir, tid, str(out_dir), terrain_dir, settings_dict, fingerprint,
-                    batch_size=batch_size, experiment=experiment if track else None, parent_run_id=parent,
+                    campaign_dir,
+                    tid,
+                    str(out_dir),
+                    terrain_dir,
+                    settings_dict,
+                    fingerprint,
+                    batch_size=batch_size,
+                    experiment=experiment if track else None,
+                    parent_run_id=parent,
                     progress_per_batch=bool(dask_address),
                 )
             )
@@ -143,7 +170,9 @@ def campaign_flow(
             tracking.end_run(parent, status)
     layout = OutputLayout(out_dir)
     result["trajectories"] = {
-        s["trajectory"]: {k: s[k] for k in ("frames", "projected", "refined", "mlflow_run_id") if k in s}
+        s["trajectory"]: {
+            k: s[k] for k in ("frames", "projected", "refined", "mlflow_run_id") if k in s
+        }
         for s in summaries
     }
     link = None
@@ -151,11 +180,17 @@ def campaign_flow(
         link = tracking.run_url(parent)
         result["mlflow_run_id"] = parent
         result["mlflow"] = link
-    run_record = {"campaign": campaign_dir, "out": str(out_dir), "settings": settings_dict,
-                  "terrain": terrain_dir, "fingerprint": fingerprint, "mlflow_run_id": parent,
-                  "mlflow_tracking_uri": tracking.tracking_uri() if track else None,
-                  "config": json.loads(config.model_dump_json()),
-                  "terrain_info": json.loads((Path(terrain_dir) / "terrain.json").read_text())}
+    run_record = {
+        "campaign": campaign_dir,
+        "out": str(out_dir),
+        "settings": settings_dict,
+        "terrain": terrain_dir,
+        "fingerprint": fingerprint,
+        "mlflow_run_id": parent,
+        "mlflow_tracking_uri": tracking.tracking_uri() if track else None,
+        "config": json.loads(config.model_dump_json()),
+        "terrain_info": json.loads((Path(terrain_dir) / "terrain.json").read_text()),
+    }
     write_json(layout.run_record, run_record)
     write_json(layout.metrics, result)
     if parent:
@@ -164,14 +199,24 @@ def campaign_flow(
             if kind in result:
                 metrics.update(metric_names(result[kind], kind, class_set))
         tracking.log_metrics(parent, metrics)
-        files = [layout.metrics, layout.run_record, layout.legend, layout.confusion_plot("projected"),
-                 layout.confusion_plot("refined")]
+        files = [
+            layout.metrics,
+            layout.run_record,
+            layout.legend,
+            layout.confusion_plot("projected"),
+            layout.confusion_plot("refined"),
+        ]
         tracking.log_artifacts(parent, files)
         for t in ids:  # one folder per trajectory, so the strips do not overwrite each other
-            tracking.log_artifacts(parent, [layout.samples(t), layout.per_frame_plot(t)], artifact_path=t)
+            tracking.log_artifacts(
+                parent, [layout.samples(t), layout.per_frame_plot(t)], artifact_path=t
+            )
         tracking.end_run(parent, "FINISHED")
-    create_markdown_artifact(markdown=markdown_table(result, summaries, link), key="autoseg-miou",
-                             description=f"autoseg mIoU for {camp.config.name}")
+    create_markdown_artifact(
+        markdown=markdown_table(result, summaries, link),
+        key="autoseg-miou",
+        description=f"autoseg mIoU for {camp.config.name}",
+    )
     from tasks.report import report_task  # OUT/report.html, its MLflow copy and Prefect link
 
     result["report"] = report_task(str(out_dir), parent)

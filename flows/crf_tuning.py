@@ -97,16 +97,30 @@ def crf_tuning_flow(
     out_dir.mkdir(parents=True, exist_ok=True)
     storage = storage or default_storage(out_dir)
     space = space or SearchSpace(theta_height=(0.1, 50.0) if height else None)
-    inputs = RasterInputs(landcover=landcover, imagery=imagery, bands=tuple(bands),
-                          src_scheme=src_scheme, confidence=confidence, height=height,
-                          image_scale=image_scale)
+    inputs = RasterInputs(
+        landcover=landcover,
+        imagery=imagery,
+        bands=tuple(bands),
+        src_scheme=src_scheme,
+        confidence=confidence,
+        height=height,
+        image_scale=image_scale,
+    )
     names = tuple(band_names) or tuple(f"band{b}" for b in bands)
     samples = load_samples_task(inputs, reference, reference_scheme, window_size, n_windows, seed)
     run_params = {
-        "landcover": landcover, "imagery": imagery, "reference": reference,
-        "bands": ",".join(map(str, bands)), "objective": objective, "n_trials": str(n_trials),
-        "parallel": str(parallel), "storage": storage, "study": study_name,
-        "window_size": str(window_size), "n_windows": str(n_windows), "seed": str(seed),
+        "landcover": landcover,
+        "imagery": imagery,
+        "reference": reference,
+        "bands": ",".join(map(str, bands)),
+        "objective": objective,
+        "n_trials": str(n_trials),
+        "parallel": str(parallel),
+        "storage": storage,
+        "study": study_name,
+        "window_size": str(window_size),
+        "n_windows": str(n_windows),
+        "seed": str(seed),
     }
     parent = tracking.start_run(experiment, study_name, params=run_params)
     status = "FAILED"
@@ -116,39 +130,66 @@ def crf_tuning_flow(
         for name in start_presets:
             p = load_preset(name)
             if p.num_bands != len(bands):
-                raise ValueError(f"start preset {name!r} has {p.num_bands} bands, the tuning "
-                                 f"uses {len(bands)}")
+                raise ValueError(
+                    f"start preset {name!r} has {p.num_bands} bands, the tuning uses {len(bands)}"
+                )
             seeds.append(p)
             baselines[p.name] = evaluate_task(p, samples, objective)
         for row, m in baselines.items():
             tracking.log_metrics(parent, {f"{row}.{k}": v for k, v in m.items()})
         result = tune_task(
-            samples, num_bands=len(bands), bands=names, n_trials=n_trials, parallel=parallel,
-            objective=objective, storage=storage, study_name=study_name, seed=seed, space=space,
-            seed_params=seeds, scheduler=scheduler, n_workers=n_workers, experiment=experiment,
+            samples,
+            num_bands=len(bands),
+            bands=names,
+            n_trials=n_trials,
+            parallel=parallel,
+            objective=objective,
+            storage=storage,
+            study_name=study_name,
+            seed=seed,
+            space=space,
+            seed_params=seeds,
+            scheduler=scheduler,
+            n_workers=n_workers,
+            experiment=experiment,
             parent_run_id=parent,
         )
         best = result["best_params"]
-        preset_path = write_preset_task(best, str(out_dir / f"{study_name}.yaml"), {
-            "description": f"tuned by flows/crf_tuning.py ({objective}, {result['n_trials']} "
-                           f"trials, best trial {result['best_trial']})",
-            "source": "optuna", "objective": objective,
-        })
+        preset_path = write_preset_task(
+            best,
+            str(out_dir / f"{study_name}.yaml"),
+            {
+                "description": f"tuned by flows/crf_tuning.py ({objective}, {result['n_trials']} "
+                f"trials, best trial {result['best_trial']})",
+                "source": "optuna",
+                "objective": objective,
+            },
+        )
         tracking.log_metrics(parent, {f"best.{k}": v for k, v in result["metrics"].items()})
-        tracking.log_metrics(parent, {f"best_param.{k}": v for k, v in
-                                      trial_values(best).items()})
+        tracking.log_metrics(parent, {f"best_param.{k}": v for k, v in trial_values(best).items()})
         summary = {
-            "preset": preset_path, "storage": storage, "study": study_name,
-            "objective": objective, "best_trial": result["best_trial"],
-            "n_trials": result["n_trials"], "best": result["metrics"], "baselines": baselines,
-            "best_params": best.to_dict(), "mlflow_run_id": parent,
+            "preset": preset_path,
+            "storage": storage,
+            "study": study_name,
+            "objective": objective,
+            "best_trial": result["best_trial"],
+            "n_trials": result["n_trials"],
+            "best": result["metrics"],
+            "baselines": baselines,
+            "best_params": best.to_dict(),
+            "mlflow_run_id": parent,
         }
         summary_path = out_dir / f"{study_name}-summary.json"
         summary_path.write_text(json.dumps(summary, indent=2, default=str))
         tracking.log_artifacts(parent, [Path(preset_path), summary_path])
         status = "FINISHED"
-        log.info("best trial %d: %s = %.4f; preset %s", result["best_trial"], objective,
-                 result["best_value"], preset_path)
+        log.info(
+            "best trial %d: %s = %.4f; preset %s",
+            result["best_trial"],
+            objective,
+            result["best_value"],
+            preset_path,
+        )
         return summary
     finally:
         tracking.end_run(parent, status)
@@ -179,11 +220,25 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default="crf-tuning")
     a = ap.parse_args(argv)
     summary = crf_tuning_flow(
-        a.landcover, a.imagery, a.reference, bands=tuple(a.bands), band_names=tuple(a.band_names),
-        out=a.out, reference_scheme=a.reference_scheme, src_scheme=a.src_scheme,
-        confidence=a.confidence, height=a.height, n_trials=a.trials, parallel=a.parallel,
-        objective=a.objective, storage=a.storage, study_name=a.study, window_size=a.window_size,
-        n_windows=a.windows, seed=a.seed, start_presets=tuple(a.start_preset),
+        a.landcover,
+        a.imagery,
+        a.reference,
+        bands=tuple(a.bands),
+        band_names=tuple(a.band_names),
+        out=a.out,
+        reference_scheme=a.reference_scheme,
+        src_scheme=a.src_scheme,
+        confidence=a.confidence,
+        height=a.height,
+        n_trials=a.trials,
+        parallel=a.parallel,
+        objective=a.objective,
+        storage=a.storage,
+        study_name=a.study,
+        window_size=a.window_size,
+        n_windows=a.windows,
+        seed=a.seed,
+        start_presets=tuple(a.start_preset),
         scheduler=a.scheduler,
     )
     print(json.dumps({k: summary[k] for k in ("preset", "best", "baselines")}, indent=2))

@@ -42,7 +42,9 @@ def trajectory_flow(
     skipped = [{"frame": s.frame.stem, "reason": s.reason} for s in traj.skipped]
     runtime.Progress.advance(len(skipped))
     futures = [
-        label_batch_task.submit(campaign_dir, trajectory_id, chunk, out_dir, terrain_dir, settings, fingerprint)
+        label_batch_task.submit(
+            campaign_dir, trajectory_id, chunk, out_dir, terrain_dir, settings, fingerprint
+        )
         for chunk in batches([f.index for f in traj.frames], batch_size)
     ]
     order = {id(f): i for i, f in enumerate(futures)}
@@ -55,18 +57,32 @@ def trajectory_flow(
             runtime.Progress.advance(len(batch), f"{trajectory_id}: {done} frames")
         results[order[id(future)]] = batch
     outcomes = [o for batch in results for o in batch]  # in frames.csv order
-    summary = report_trajectory_task(campaign_dir, trajectory_id, out_dir, settings["class_set"], outcomes, skipped)
+    summary = report_trajectory_task(
+        campaign_dir, trajectory_id, out_dir, settings["class_set"], outcomes, skipped
+    )
     logger.info(
-        "%s: %d done, %d failed, %d skipped%s", trajectory_id, summary["frames"]["done"],
-        summary["frames"]["failed"], summary["frames"]["skipped"],
-        "".join(f", {k} mIoU {summary[k]['miou']:.3f}" for k in ("projected", "refined")
-                if k in summary and summary[k]["miou"] is not None),
+        "%s: %d done, %d failed, %d skipped%s",
+        trajectory_id,
+        summary["frames"]["done"],
+        summary["frames"]["failed"],
+        summary["frames"]["skipped"],
+        "".join(
+            f", {k} mIoU {summary[k]['miou']:.3f}"
+            for k in ("projected", "refined")
+            if k in summary and summary[k]["miou"] is not None
+        ),
     )
     if experiment and parent_run_id:
         layout = OutputLayout(__import__("pathlib").Path(out_dir))
         run_id = tracking.start_run(
-            experiment, trajectory_id, parent_run_id=parent_run_id,
-            params={"trajectory": trajectory_id, "refiner": settings["refiner"], "class_set": settings["class_set"]},
+            experiment,
+            trajectory_id,
+            parent_run_id=parent_run_id,
+            params={
+                "trajectory": trajectory_id,
+                "refiner": settings["refiner"],
+                "class_set": settings["class_set"],
+            },
             tags={"autoseg.level": "trajectory"},
         )
         metrics = {f"frames_{k}": float(v) for k, v in summary["frames"].items()}
@@ -74,8 +90,14 @@ def trajectory_flow(
             if kind in summary:
                 metrics.update(metric_names(summary[kind], kind, settings["class_set"]))
         tracking.log_metrics(run_id, metrics)
-        tracking.log_artifacts(run_id, [layout.trajectory_metrics(trajectory_id), layout.per_frame_plot(trajectory_id),
-                                        layout.samples(trajectory_id)])
+        tracking.log_artifacts(
+            run_id,
+            [
+                layout.trajectory_metrics(trajectory_id),
+                layout.per_frame_plot(trajectory_id),
+                layout.samples(trajectory_id),
+            ],
+        )
         tracking.end_run(run_id, "FINISHED")
         summary["mlflow_run_id"] = run_id
     return summary

@@ -680,9 +680,13 @@ def cog_item(
     Args:
         path: the local file (read for its grid, CRS, dtype and nodata).
         href: the absolute URL the item's asset points to.
-        collection, asset, item_id: STAC names (use Planetary Computer's, e.g. ``data``, ``map``).
-        datetime_: ISO timestamp of the item (``start_end`` adds ``start_datetime/end_datetime``).
+        collection: the collection id (Planetary Computer's, e.g. ``io-lulc-annual-v02``).
+        asset: the asset key (Planetary Computer's, e.g. ``data``, ``map``).
+        item_id: the item id.
+        datetime_: ISO timestamp of the item.
         properties: extra properties (``gsd``...).
+        start_end: adds ``start_datetime`` / ``end_datetime``.
+        roles: the asset's roles.
     """
     import rasterio
     from rasterio.warp import transform_geom

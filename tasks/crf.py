@@ -46,19 +46,32 @@ def refine_landcover_task(
 ) -> str:
     """Refine ``inputs`` with ``params`` into a cached COG; return its path."""
     folder = Path(out_dir) if out_dir else runtime.cache_dir() / "crf"
-    path, res = refine_raster_cached(inputs, params, folder, tile=tile, halo=halo,
-                                     scheduler=scheduler, n_workers=n_workers)
+    path, res = refine_raster_cached(
+        inputs, params, folder, tile=tile, halo=halo, scheduler=scheduler, n_workers=n_workers
+    )
     if res is None:
         get_run_logger().info("refined land cover cached: %s", path)
     else:
-        get_run_logger().info("refined %s x %s px in %d tiles on %d workers: %.1f s -> %s",
-                              *res.shape, res.tiles, res.workers, res.seconds, path)
+        get_run_logger().info(
+            "refined %s x %s px in %d tiles on %d workers: %.1f s -> %s",
+            *res.shape,
+            res.tiles,
+            res.workers,
+            res.seconds,
+            path,
+        )
     return str(path)
 
 
 @task(name="crf-load-samples", cache_policy=NO_CACHE)
-def load_samples_task(inputs: RasterInputs, reference: str, reference_scheme: str,
-                      window_size: int, n_windows: int, seed: int) -> list:
+def load_samples_task(
+    inputs: RasterInputs,
+    reference: str,
+    reference_scheme: str,
+    window_size: int,
+    n_windows: int,
+    seed: int,
+) -> list:
     """Read ``n_windows`` tuning windows of ``window_size`` pixels chosen by ``seed``."""
     import rasterio
 
@@ -108,10 +121,19 @@ def tune_task(
     from distributed import wait
 
     log = get_run_logger()
-    sampler = optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True,
-                                         n_startup_trials=min(10, max(2, n_trials // 3)))
-    study = optuna.create_study(storage=storage, study_name=study_name, direction="minimize",
-                                sampler=sampler, load_if_exists=True)
+    sampler = optuna.samplers.TPESampler(
+        seed=seed,
+        multivariate=True,
+        constant_liar=True,
+        n_startup_trials=min(10, max(2, n_trials // 3)),
+    )
+    study = optuna.create_study(
+        storage=storage,
+        study_name=study_name,
+        direction="minimize",
+        sampler=sampler,
+        load_if_exists=True,
+    )
     study.set_user_attr("objective", objective)
     done_before = len([t for t in study.trials if t.state.is_finished()])
     if done_before == 0:
@@ -145,20 +167,31 @@ def tune_task(
                 metrics[trial.number] = res
                 told += 1
                 run_id = tracking.start_run(
-                    experiment, f"trial-{trial.number}", parent_run_id=parent_run_id,
+                    experiment,
+                    f"trial-{trial.number}",
+                    parent_run_id=parent_run_id,
                     params={k: f"{v:.6g}" for k, v in trial.params.items()},
-                    tags={"study": study_name})
+                    tags={"study": study_name},
+                )
                 tracking.log_metrics(run_id, {**res, "seconds": time.perf_counter() - t0})
                 tracking.end_run(run_id)
-                log.info("trial %d: loss %.4f (boundary %.4f, mIoU %.4f)", trial.number,
-                         res["loss"], res["boundary_loss"], res["miou"])
+                log.info(
+                    "trial %d: loss %.4f (boundary %.4f, mIoU %.4f)",
+                    trial.number,
+                    res["loss"],
+                    res["boundary_loss"],
+                    res["miou"],
+                )
     best = study.best_trial
     best_params = CRFParams(
-        w1=best.params["w1"], w2=best.params["w2"], theta_alpha=best.params["theta_alpha"],
+        w1=best.params["w1"],
+        w2=best.params["w2"],
+        theta_alpha=best.params["theta_alpha"],
         theta_gamma=best.params["theta_gamma"],
         theta_beta=tuple(best.params[f"theta_beta_{b}"] for b in range(num_bands)),
         theta_height=best.params.get("theta_height"),
-        name=study_name, bands=bands,
+        name=study_name,
+        bands=bands,
     )
     return {
         "best_params": best_params,

@@ -62,17 +62,28 @@ def label_batch_task(
     def build() -> FrameLabeler:
         camera, mount = camera_from_config(camp.config)
         return FrameLabeler(
-            terrain, camera, mount, campaign_map_frame(camp),
-            landcover_scheme=meta["landcover_scheme"], settings=label_settings,
+            terrain,
+            camera,
+            mount,
+            campaign_map_frame(camp),
+            landcover_scheme=meta["landcover_scheme"],
+            settings=label_settings,
             mesh_spec=mesh_spec_from_config(camp.config),
         )
 
     labeler = runtime.LABELERS.get(key, build)
     poses = frame_poses_for(camp, trajectory, frames, terrain)
-    truth_lut = camp.config.labels.lookup_table(label_settings.class_set) if camp.config.labels else None
+    truth_lut = (
+        camp.config.labels.lookup_table(label_settings.class_set) if camp.config.labels else None
+    )
     outcomes = label_frames(
-        labeler, trajectory_id, frames, poses, OutputLayout(Path(out_dir)),
-        truth_lut=truth_lut, fingerprint=fingerprint,
+        labeler,
+        trajectory_id,
+        frames,
+        poses,
+        OutputLayout(Path(out_dir)),
+        truth_lut=truth_lut,
+        fingerprint=fingerprint,
         on_frame=lambda o: runtime.Progress.advance(1, f"{o.trajectory}/{o.stem} {o.status}"),
     )
     for o in outcomes:

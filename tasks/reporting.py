@@ -44,8 +44,13 @@ def accumulate(outcomes: list[FrameOutcome], num_classes: int) -> dict[str, Conf
 
 @task(name="report-trajectory", cache_policy=NO_CACHE)
 def report_trajectory_task(
-    campaign_dir: str, trajectory_id: str, out_dir: str, class_set: str, outcomes: list[dict],
-    skipped: list[dict], samples: int = 4,
+    campaign_dir: str,
+    trajectory_id: str,
+    out_dir: str,
+    class_set: str,
+    outcomes: list[dict],
+    skipped: list[dict],
+    samples: int = 4,
 ) -> dict:
     """Write the trajectory's metrics.json, per-frame mIoU plot and sample strip."""
     from tasks import runtime
@@ -59,28 +64,42 @@ def report_trajectory_task(
     summary: dict = {
         "trajectory": trajectory_id,
         "class_set": class_set,
-        "frames": {"done": len(done), "failed": len(failed), "skipped": len(skipped),
-                   "with_ground_truth": acc["refined"].frames},
+        "frames": {
+            "done": len(done),
+            "failed": len(failed),
+            "skipped": len(skipped),
+            "with_ground_truth": acc["refined"].frames,
+        },
         "failures": [{"frame": o.stem, "reason": o.reason} for o in failed] + skipped,
     }
     with_truth = [o for o in done if o.confusion_refined is not None]
     if with_truth:
         for kind in ("projected", "refined"):
-            summary[kind] = summarize({trajectory_id: acc[kind]}, scheme.names)["trajectories"][trajectory_id]
+            summary[kind] = summarize({trajectory_id: acc[kind]}, scheme.names)["trajectories"][
+                trajectory_id
+            ]
         per_frame = {
             "frame": [o.stem for o in with_truth],
             "projected": [mean_iou(o.matrices()[0]) for o in with_truth],
             "refined": [mean_iou(o.matrices()[1]) for o in with_truth],
         }
         summary["per_frame_miou"] = per_frame
-        per_frame_miou_plot(per_frame["frame"], per_frame["projected"], per_frame["refined"],
-                            layout.per_frame_plot(trajectory_id), title=f"{trajectory_id}: mIoU per frame ({class_set})")
+        per_frame_miou_plot(
+            per_frame["frame"],
+            per_frame["projected"],
+            per_frame["refined"],
+            layout.per_frame_plot(trajectory_id),
+            title=f"{trajectory_id}: mIoU per frame ({class_set})",
+        )
         summary["confusion"] = {k: acc[k].matrix.tolist() for k in acc}
     if done:
         camp = runtime.campaign(campaign_dir)
         traj = next(t for t in camp.trajectories if t.id == trajectory_id)
         by_stem = {f.stem: f for f in traj.frames}
-        picks = [done[i] for i in np.unique(np.linspace(0, len(done) - 1, min(samples, len(done))).astype(int))]
+        picks = [
+            done[i]
+            for i in np.unique(np.linspace(0, len(done) - 1, min(samples, len(done))).astype(int))
+        ]
         truth_lut = camp.config.labels.lookup_table(class_set) if camp.config.labels else None
         rows = []
         for o in picks:
@@ -89,17 +108,28 @@ def report_trajectory_task(
             truth = None
             if truth_lut is not None and frame.label_path is not None:
                 truth = truth_lut[read_label_png(frame.label_path)]
-            rows.append(sample_strip(image8, read_label_png(layout.projected(trajectory_id, o.stem)),
-                                     read_label_png(layout.labels(trajectory_id, o.stem)), truth, scheme))
+            rows.append(
+                sample_strip(
+                    image8,
+                    read_label_png(layout.projected(trajectory_id, o.stem)),
+                    read_label_png(layout.labels(trajectory_id, o.stem)),
+                    truth,
+                    scheme,
+                )
+            )
         width = max(r.shape[1] for r in rows)
-        rows = [np.pad(r, ((0, 4), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
+        rows = [
+            np.pad(r, ((0, 4), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows
+        ]
         write_png_rgb(layout.samples(trajectory_id), np.concatenate(rows, axis=0))
     write_json(layout.trajectory_metrics(trajectory_id), summary)
     return summary
 
 
 @task(name="report-campaign", cache_policy=NO_CACHE)
-def report_campaign_task(out_dir: str, class_set: str, refiner: str, trajectories: list[dict]) -> dict:
+def report_campaign_task(
+    out_dir: str, class_set: str, refiner: str, trajectories: list[dict]
+) -> dict:
     """Write OUT/metrics.json (dataset and trajectory-averaged mIoU) and the confusion plots."""
     from autoseg.outputs import write_legend
 
@@ -109,7 +139,10 @@ def report_campaign_task(out_dir: str, class_set: str, refiner: str, trajectorie
     result: dict = {
         "class_set": class_set,
         "refiner": refiner,
-        "frames": {k: sum(t["frames"][k] for t in trajectories) for k in ("done", "failed", "skipped", "with_ground_truth")},
+        "frames": {
+            k: sum(t["frames"][k] for t in trajectories)
+            for k in ("done", "failed", "skipped", "with_ground_truth")
+        },
         "failures": {t["trajectory"]: t["failures"] for t in trajectories if t["failures"]},
     }
     with_truth = {t["trajectory"]: t for t in trajectories if "confusion" in t}
@@ -117,7 +150,11 @@ def report_campaign_task(out_dir: str, class_set: str, refiner: str, trajectorie
         if with_truth:
             mats = {tid: np.asarray(t["confusion"][kind]) for tid, t in with_truth.items()}
             result[kind] = summarize(mats, scheme.names)
-            confusion_matrix_figure(np.asarray(result[kind]["confusion_matrix"]), scheme.names,
-                                    path=layout.confusion_plot(kind), title=f"{kind} labels ({class_set})")
+            confusion_matrix_figure(
+                np.asarray(result[kind]["confusion_matrix"]),
+                scheme.names,
+                path=layout.confusion_plot(kind),
+                title=f"{kind} labels ({class_set})",
+            )
     write_json(layout.metrics, result)
     return result

@@ -68,7 +68,11 @@ def sam_masks_task(
     paths = gen.cache_batch(images)
     logger.info(
         "SAM %s on %s: %d frames (%d computed, %d from the mask cache)",
-        gen.model_type, gen.device, len(images), misses, len(images) - misses,
+        gen.model_type,
+        gen.device,
+        len(images),
+        misses,
+        len(images) - misses,
     )
     return [str(p) for p in paths]
 
@@ -77,7 +81,7 @@ def frame_batches(frames: Sequence[Any], frames_per_task: int) -> list[list[Any]
     """Split ``frames`` into consecutive task batches of at most ``frames_per_task``."""
     if frames_per_task < 1:
         raise ValueError(f"frames_per_task must be >= 1, got {frames_per_task}")
-    return [list(frames[i:i + frames_per_task]) for i in range(0, len(frames), frames_per_task)]
+    return [list(frames[i : i + frames_per_task]) for i in range(0, len(frames), frames_per_task)]
 
 
 def submit_sam_masks(

@@ -29,7 +29,11 @@ def prepare_terrain_task(campaign_dir: str, sources: dict | None = None) -> str:
     _, meta = runtime.terrain(str(folder))
     logger.info(
         "terrain %s: %s, land cover %.1f m (%.0f%% covered), elevation %.1f m (%.0f%% covered)",
-        folder.name, meta["crs"], meta["landcover_resolution_m"], 100 * meta["landcover_coverage"],
-        meta["elevation_resolution_m"], 100 * meta["elevation_coverage"],
+        folder.name,
+        meta["crs"],
+        meta["landcover_resolution_m"],
+        100 * meta["landcover_coverage"],
+        meta["elevation_resolution_m"],
+        100 * meta["elevation_coverage"],
     )
     return str(folder)

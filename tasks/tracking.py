@@ -70,7 +70,9 @@ def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
 def _log(run_id: str, params: Mapping[str, str] = {}, metrics: Mapping[str, float] = {}) -> None:
     c = client()
     p = [Param(k, v) for k, v in params.items()]
-    m = [Metric(k, float(v), 0, 0) for k, v in metrics.items() if v is not None and math.isfinite(v)]
+    m = [
+        Metric(k, float(v), 0, 0) for k, v in metrics.items() if v is not None and math.isfinite(v)
+    ]
     for i in range(0, max(len(p), len(m), 1), 100):
         c.log_batch(run_id, metrics=m[i : i + 100], params=p[i : i + 100])
 
@@ -119,4 +121,6 @@ def run_url(run_id: str) -> str:
     run = client().get_run(run_id)
     if uri.startswith("http"):
         return f"{uri.rstrip('/')}/#/experiments/{run.info.experiment_id}/runs/{run_id}"
-    return f"mlflow ui --backend-store-uri {uri}  (experiment {run.info.experiment_id}, run {run_id})"
+    return (
+        f"mlflow ui --backend-store-uri {uri}  (experiment {run.info.experiment_id}, run {run_id})"
+    )

@@ -20,7 +20,9 @@ def tiny_campaign(tmp_path_factory):
     """The `tiny` synthetic campaign (1 trajectory x 4 frames at 160x128), generated once."""
     from autoseg.synth import generate_campaign
 
-    return generate_campaign(tmp_path_factory.mktemp("tiny") / "campaign", seed=5, preset="tiny").parent
+    return generate_campaign(
+        tmp_path_factory.mktemp("tiny") / "campaign", seed=5, preset="tiny"
+    ).parent
 
 
 @pytest.fixture(scope="session")
@@ -28,4 +30,6 @@ def small_campaign(tmp_path_factory):
     """The `small` synthetic campaign (2 trajectories x 6 frames at 320x256), generated once."""
     from autoseg.synth import generate_campaign
 
-    return generate_campaign(tmp_path_factory.mktemp("small") / "campaign", seed=3, preset="small").parent
+    return generate_campaign(
+        tmp_path_factory.mktemp("small") / "campaign", seed=3, preset="small"
+    ).parent

@@ -1,6 +1,5 @@
 from pathlib import Path
 
-import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -24,8 +23,11 @@ def _trajectory(root: Path, frame_times=(0.5, 1.0, 1.5, 2.5)) -> Path:
     (traj / "frames").mkdir(parents=True)
     _write_poses(
         traj / "poses.csv",
-        [[0.0, 37.0, -84.0, 100.0, *_quat(0)], [1.0, 37.001, -84.0, 110.0, *_quat(90)],
-         [2.0, 37.002, -84.001, 120.0, *_quat(180)]],
+        [
+            [0.0, 37.0, -84.0, 100.0, *_quat(0)],
+            [1.0, 37.001, -84.0, 110.0, *_quat(90)],
+            [2.0, 37.002, -84.001, 120.0, *_quat(180)],
+        ],
     )
     lines = ["frame,timestamp"]
     for i, t in enumerate(frame_times):
@@ -44,7 +46,9 @@ def test_interpolation_linear_position_and_slerp_attitude(tmp_path):
     poses = traj.frame_poses(traj.frames, "orthometric")
     assert poses[0].lat == pytest.approx(37.0005) and poses[0].height == pytest.approx(105.0)
     assert poses[2].lon == pytest.approx(-84.0005)
-    ref = Slerp([0, 1, 2], Rotation.from_euler("z", [[0], [90], [180]], degrees=True))([0.5, 1.0, 1.5])
+    ref = Slerp([0, 1, 2], Rotation.from_euler("z", [[0], [90], [180]], degrees=True))(
+        [0.5, 1.0, 1.5]
+    )
     for p, r in zip(poses, ref, strict=True):
         w, x, y, z = p.q_ned_body
         got = Rotation.from_quat([x, y, z, w])
@@ -76,7 +80,10 @@ def test_altitude_modes(tmp_path):
 @pytest.mark.parametrize(
     ("row", "message"),
     [
-        ([1.0, 37.0, -84.0, "nan", 1, 0, 0, 0], "poses.csv:3: column `alt` is not a finite number in '1.0,37.0,-84.0,nan"),
+        (
+            [1.0, 37.0, -84.0, "nan", 1, 0, 0, 0],
+            "poses.csv:3: column `alt` is not a finite number in '1.0,37.0,-84.0,nan",
+        ),
         ([1.0, 37.0, -84.0, 100.0, 0.9, 0.1, 0, 0], "poses.csv:3: quaternion"),
         ([0.0, 37.0, -84.0, 100.0, 1, 0, 0, 0], "poses.csv:3: timestamp 0.0 does not increase"),
         ([1.0, -84.0, 37.0, 100.0, 1, 0, 0, 0], None),
@@ -109,7 +116,9 @@ def test_frames_csv_errors(tmp_path):
     with pytest.raises(CampaignError, match="frames.csv:3: frame stem 'f000' repeats line 2"):
         read_trajectory(traj)
     (traj / "frames.csv").write_text("frame,timestamp\nframes/f000.jpg,0.5\n")
-    with pytest.raises(CampaignError, match="frames.csv:2: frame 'frames/f000.jpg' is not a PNG or TIFF"):
+    with pytest.raises(
+        CampaignError, match="frames.csv:2: frame 'frames/f000.jpg' is not a PNG or TIFF"
+    ):
         read_trajectory(traj)
     (traj / "frames.csv").write_text("frame,timestamp\nframes/gone.png,0.5\n")
     t = read_trajectory(traj)

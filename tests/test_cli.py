@@ -8,7 +8,9 @@ from autoseg.cli import _parse_options, app
 
 
 def test_console_entry_point_help():
-    out = subprocess.run([sys.executable, "-m", "autoseg", "--help"], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "autoseg", "--help"], capture_output=True, text=True, check=True
+    )
     for command in ("run", "validate", "synth", "demo", "serve"):
         assert command in out.stdout
 
@@ -16,13 +18,22 @@ def test_console_entry_point_help():
 def test_run_help_lists_the_options():
     res = CliRunner().invoke(app, ["run", "--help"], terminal_width=200)
     assert res.exit_code == 0
-    for flag in ("--out", "--refiner", "--class-set", "--trajectory", "--batch-size", "--dask", "--option"):
+    for flag in (
+        "--out",
+        "--refiner",
+        "--class-set",
+        "--trajectory",
+        "--batch-size",
+        "--dask",
+        "--option",
+    ):
         assert flag in res.output
 
 
 def test_refiner_options_are_yaml_scalars():
-    assert _parse_options(["n_segments=200", "sigma=0.5", "device=cpu", "enforce-connectivity=false"]) == {
-        "n_segments": 200, "sigma": 0.5, "device": "cpu", "enforce_connectivity": False}
+    assert _parse_options(
+        ["n_segments=200", "sigma=0.5", "device=cpu", "enforce-connectivity=false"]
+    ) == {"n_segments": 200, "sigma": 0.5, "device": "cpu", "enforce_connectivity": False}
 
 
 def test_bad_option_is_explained():

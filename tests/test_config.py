@@ -62,13 +62,21 @@ def test_non_unit_mount_quaternion():
 def test_ellipsoid_needs_geoid_height():
     msg = _error(GOOD.replace("altitude: orthometric", "altitude: ellipsoid"))
     assert "geoid_height_m" in msg
-    ok = parse_config(GOOD.replace("altitude: orthometric", "altitude: ellipsoid\n  geoid_height_m: -33.1"))
+    ok = parse_config(
+        GOOD.replace("altitude: orthometric", "altitude: ellipsoid\n  geoid_height_m: -33.1")
+    )
     assert ok.poses.geoid_height_m == -33.1
 
 
 def test_bad_altitude_mode_and_scheme():
-    msg = _error(GOOD.replace("altitude: orthometric", "altitude: agl").replace("dynamic-world}", "dw}"))
-    assert "poses.altitude" in msg and "sources.landcover.scheme" in msg and "unknown land cover scheme 'dw'" in msg
+    msg = _error(
+        GOOD.replace("altitude: orthometric", "altitude: agl").replace("dynamic-world}", "dw}")
+    )
+    assert (
+        "poses.altitude" in msg
+        and "sources.landcover.scheme" in msg
+        and "unknown land cover scheme 'dw'" in msg
+    )
 
 
 def test_principal_point_outside_image():
@@ -115,10 +123,20 @@ def test_source_overrides_replace_or_amend_layers():
 
     cfg = parse_config(GOOD)
     assert with_source_overrides(cfg, None) is cfg
-    new = with_source_overrides(cfg, {"landcover": {"provider": "planetary-computer", "collection": "io-lulc-annual-v02"},
-                                      "elevation": {"resolution_m": 5}})
-    assert new.sources.landcover.provider == "planetary-computer" and new.sources.landcover.scheme is None
-    assert new.sources.elevation.path == "rasters/dem.tif" and new.sources.elevation.resolution_m == 5
+    new = with_source_overrides(
+        cfg,
+        {
+            "landcover": {"provider": "planetary-computer", "collection": "io-lulc-annual-v02"},
+            "elevation": {"resolution_m": 5},
+        },
+    )
+    assert (
+        new.sources.landcover.provider == "planetary-computer"
+        and new.sources.landcover.scheme is None
+    )
+    assert (
+        new.sources.elevation.path == "rasters/dem.tif" and new.sources.elevation.resolution_m == 5
+    )
     assert cfg.sources.landcover.provider == "local"  # the original is untouched
     with pytest.raises(CampaignError, match="unknown layer 'dem'"):
         with_source_overrides(cfg, {"dem": {"provider": "local", "path": "x.tif"}})

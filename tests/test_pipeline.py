@@ -31,9 +31,15 @@ def setup(tiny_campaign, tmp_path_factory):
     poses = frame_poses_for(camp, traj, traj.frames, terrain)
 
     def make(refiner="slic", class_set="cm6"):
-        return FrameLabeler(terrain, camera, mount, campaign_map_frame(camp), landcover_scheme=meta["landcover_scheme"],
-                            settings=LabelSettings(refiner=refiner, class_set=class_set),
-                            mesh_spec=mesh_spec_from_config(camp.config))
+        return FrameLabeler(
+            terrain,
+            camera,
+            mount,
+            campaign_map_frame(camp),
+            landcover_scheme=meta["landcover_scheme"],
+            settings=LabelSettings(refiner=refiner, class_set=class_set),
+            mesh_spec=mesh_spec_from_config(camp.config),
+        )
 
     return camp, traj, poses, make
 
@@ -53,7 +59,10 @@ def test_label_frame_shapes_classes_and_timings(setup):
 
 def test_wrong_frame_size_is_explained(setup):
     _, _, poses, make = setup
-    with make("none") as labeler, pytest.raises(ValueError, match="camera in campaign.yaml is 160x128"):
+    with (
+        make("none") as labeler,
+        pytest.raises(ValueError, match="camera in campaign.yaml is 160x128"),
+    ):
         labeler.label(np.zeros((100, 100), np.uint16), poses[0])
 
 
@@ -62,26 +71,36 @@ def test_label_frames_writes_reuses_and_isolates_failures(setup, tmp_path):
     layout = OutputLayout(tmp_path)
     lut = camp.config.labels.lookup_table("cm6")
     with make("none") as labeler:
-        outcomes = label_frames(labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a")
+        outcomes = label_frames(
+            labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
+        )
         assert [o.status for o in outcomes] == ["done"] * len(traj.frames)
         first = outcomes[0]
         assert np.asarray(first.confusion_projected).shape == (6, 7)
         # 'none' refinement: refined labels equal the projection
         stem = traj.frames[0].stem
-        np.testing.assert_array_equal(read_label_png(layout.labels(traj.id, stem)),
-                                      read_label_png(layout.projected(traj.id, stem)))
+        np.testing.assert_array_equal(
+            read_label_png(layout.labels(traj.id, stem)),
+            read_label_png(layout.projected(traj.id, stem)),
+        )
         # rerun with the same fingerprint reuses everything; a changed fingerprint redoes
-        again = label_frames(labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a")
+        again = label_frames(
+            labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
+        )
         assert {o.status for o in again} == {"reused"}
         assert again[0].confusion_projected == first.confusion_projected
         # a frame whose record is damaged or whose outputs are gone is redone
         layout.record(traj.id, stem).write_text("{not json")
         layout.overlay(traj.id, traj.frames[1].stem).unlink()
-        third = label_frames(labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a")
+        third = label_frames(
+            labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
+        )
         assert [o.status for o in third][:3] == ["done", "done", "reused"]
         # a broken frame fails alone
         traj.frames[2].path.write_bytes(b"garbage")
-        fourth = label_frames(labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="b")
+        fourth = label_frames(
+            labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="b"
+        )
     statuses = [o.status for o in fourth]
     assert statuses.count("failed") == 1 and statuses[2] == "failed"
     assert str(traj.frames[2].path) in fourth[2].reason
@@ -114,5 +133,9 @@ def test_labeler_cache_is_per_thread_and_per_key():
 def test_settings_fingerprint_changes_with_settings():
     a = LabelSettings("slic", "cm6").fingerprint()
     assert a == LabelSettings("slic", "cm6").fingerprint()
-    assert a != LabelSettings("slic", "cm5").fingerprint() != LabelSettings("felzenszwalb", "cm6").fingerprint()
+    assert (
+        a
+        != LabelSettings("slic", "cm5").fingerprint()
+        != LabelSettings("felzenszwalb", "cm6").fingerprint()
+    )
     assert a != LabelSettings("slic", "cm6", {"n_segments": 200}).fingerprint()

@@ -383,11 +383,20 @@ def test_detail_layer_is_looked_up_per_pixel(renderers):
     ee, nn = box[0] + cc, box[3] - rr
     detail = np.where(in_box(ee, nn, hole), 255, fine(ee, nn)).astype(np.uint8)
     terrain = SemanticTerrain(
-        base.landcover, base.landcover_transform, base.elevation, base.elevation_transform, CRS,
-        detail, Affine(1.0, 0, box[0], 0, -1.0, box[3]),
+        base.landcover,
+        base.landcover_transform,
+        base.elevation,
+        base.elevation_transform,
+        CRS,
+        detail,
+        Affine(1.0, 0, box[0], 0, -1.0, box[3]),
     )
     pose = camera_pose(
-        lat, lon, h, quat_from_euler_zyx(*np.radians(ypr)), CameraMount((0.5, 0.5, 0.5, 0.5)),
+        lat,
+        lon,
+        h,
+        quat_from_euler_zyx(*np.radians(ypr)),
+        CameraMount((0.5, 0.5, 0.5, 0.5)),
         MapFrame(CRS),
     )
     out = renderers[distorted].render(build_mesh(terrain, pose, DISTORTED, SPEC), pose)

@@ -21,9 +21,13 @@ def test_area_of_interest_covers_poses_plus_window(tiny_campaign):
     camp = load_campaign(tiny_campaign)
     site = area_of_interest(camp)
     assert site.crs == "EPSG:32616"  # Kentucky, zone 16 N
-    e, n = campaign_map_frame(camp).to_map(camp.trajectories[0].poses.lat, camp.trajectories[0].poses.lon)
+    e, n = campaign_map_frame(camp).to_map(
+        camp.trajectories[0].poses.lat, camp.trajectories[0].poses.lon
+    )
     reach = np.hypot(10_000, 4_000)
-    assert site.bounds[0] == pytest.approx(e.min() - reach) and site.bounds[3] == pytest.approx(n.max() + reach)
+    assert site.bounds[0] == pytest.approx(e.min() - reach) and site.bounds[3] == pytest.approx(
+        n.max() + reach
+    )
 
 
 def test_layer_grids_are_clipped_to_the_rasters_and_snapped(tiny_campaign):
@@ -35,7 +39,9 @@ def test_layer_grids_are_clipped_to_the_rasters_and_snapped(tiny_campaign):
         assert grid.resolution == pytest.approx(native, rel=0.05)
         xmin, ymin, xmax, ymax = grid.bounds
         assert site.bounds[0] <= xmin < xmax <= site.bounds[2] + grid.resolution
-        assert xmax - xmin < 10_000  # clipped to the raster (tiny's rasters span 3 km), not the 21 km window
+        assert (
+            xmax - xmin < 10_000
+        )  # clipped to the raster (tiny's rasters span 3 km), not the 21 km window
         assert xmin / grid.resolution == pytest.approx(round(xmin / grid.resolution))
 
 
@@ -48,7 +54,9 @@ def test_prepare_terrain_is_cached_and_loads(tiny_campaign, tmp_path):
     assert prepare_terrain(camp, tmp_path) == folder
     assert (folder / "landcover.tif").stat().st_mtime_ns == stamp  # reused, not rewritten
     terrain, _ = load_prepared_terrain(folder)
-    e, n = campaign_map_frame(camp).to_map(camp.trajectories[0].poses.lat[:1], camp.trajectories[0].poses.lon[:1])
+    e, n = campaign_map_frame(camp).to_map(
+        camp.trajectories[0].poses.lat[:1], camp.trajectories[0].poses.lon[:1]
+    )
     assert np.isfinite(terrain.sample_height(e, n)).all()
     assert terrain.sample_class(e, n)[0] in range(9)
 

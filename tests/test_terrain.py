@@ -180,8 +180,13 @@ def detail_terrain(el=None):
     detail[50:60, 50:60] = 255  # a hole of nodata inside the footprint
     dt = Affine(1.0, 0, X0 + 500.0, 0, -1.0, Y1 - 700.0)
     return SemanticTerrain(
-        t.landcover, t.landcover_transform, t.elevation if el is None else el,
-        t.elevation_transform, CRS, detail, dt,
+        t.landcover,
+        t.landcover_transform,
+        t.elevation if el is None else el,
+        t.elevation_transform,
+        CRS,
+        detail,
+        dt,
     )
 
 

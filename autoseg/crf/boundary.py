@@ -88,8 +88,10 @@ def boundary_f1(
     ignored = t == ignore
     bad = ~ignored & ((t < 0) | (t >= num_classes))
     if bad.any():
-        raise ValueError(f"target holds ids outside 0..{num_classes - 1} (and {ignore}): "
-                         f"{np.unique(t[bad])[:10].tolist()}")
+        raise ValueError(
+            f"target holds ids outside 0..{num_classes - 1} (and {ignore}): "
+            f"{np.unique(t[bad])[:10].tolist()}"
+        )
     y = _onehot(t, num_classes)
     y[:, ignored] = 1.0  # neutral for maxpool(1 - y): ignored pixels create no boundary
     p = p.copy()
@@ -104,8 +106,7 @@ def boundary_f1(
     with np.errstate(invalid="ignore", divide="ignore"):
         precision = np.where(sum_p > 0, (p_b * y_ext).sum(axis=(1, 2), dtype=np.float64) / sum_p, 0)
         recall = np.where(sum_y > 0, (y_b * p_ext).sum(axis=(1, 2), dtype=np.float64) / sum_y, 0)
-        f1 = np.where(precision + recall > 0,
-                      2 * precision * recall / (precision + recall), 0.0)
+        f1 = np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), 0.0)
     f1 = np.where((sum_p > 0) | (sum_y > 0), f1, np.nan)
     return f1
 
@@ -149,8 +150,9 @@ def weighted_cross_entropy(
     """Class-weighted cross entropy of probabilities ``(C, H, W)`` against ``target`` ``(H, W)``."""
     probs = np.asarray(probs)
     if probs.ndim != 3 or probs.shape[1:] != np.shape(target):
-        raise ValueError(f"probs must be (C, H, W) on the target's grid {np.shape(target)}; got "
-                         f"{probs.shape}")
+        raise ValueError(
+            f"probs must be (C, H, W) on the target's grid {np.shape(target)}; got {probs.shape}"
+        )
     c = probs.shape[0]
     w = class_weights(target, c, ignore=ignore) if weights is None else np.asarray(weights, float)
     t = np.asarray(target).ravel().astype(np.int64)
@@ -164,14 +166,16 @@ def weighted_cross_entropy(
     return float(np.sum(wt * -np.log(np.clip(pt, 0, 1) + eps)) / np.sum(wt))
 
 
-def mean_iou(pred: np.ndarray, target: np.ndarray, num_classes: int, *,
-             ignore: int = IGNORE) -> float:
+def mean_iou(
+    pred: np.ndarray, target: np.ndarray, num_classes: int, *, ignore: int = IGNORE
+) -> float:
     """MIoU over classes present in prediction or reference (absent classes left out)."""
     p = np.asarray(pred).ravel().astype(np.int64)
     t = np.asarray(target).ravel().astype(np.int64)
     ok = (t != ignore) & (p >= 0) & (p < num_classes)
     cm = np.bincount(t[ok] * num_classes + p[ok], minlength=num_classes**2).reshape(
-        num_classes, num_classes)
+        num_classes, num_classes
+    )
     inter = np.diag(cm).astype(np.float64)
     union = cm.sum(0) + cm.sum(1) - np.diag(cm)
     present = union > 0

@@ -143,16 +143,20 @@ def params_from_dict(data: dict, *, origin: str = "<dict>") -> CRFParams:
     """Build :class:`CRFParams` from a preset mapping, with errors that name ``origin``."""
     unknown = set(data) - _PRESET_KEYS
     if unknown:
-        raise ValueError(f"{origin}: unknown CRF preset keys {sorted(unknown)}; known: "
-                         f"{sorted(_PRESET_KEYS)}")
+        raise ValueError(
+            f"{origin}: unknown CRF preset keys {sorted(unknown)}; known: {sorted(_PRESET_KEYS)}"
+        )
     missing = {"w1", "w2", "theta_alpha", "theta_gamma", "theta_beta"} - set(data)
     if missing:
         raise ValueError(f"{origin}: CRF preset lacks {sorted(missing)}")
     tb = data["theta_beta"]
     if isinstance(tb, int | float):
         tb = [tb]
-    extra = {k: data[k] for k in ("description", "source", "objective", "band_units", "refiner")
-             if k in data}
+    extra = {
+        k: data[k]
+        for k in ("description", "source", "objective", "band_units", "refiner")
+        if k in data
+    }
     try:
         return CRFParams(
             w1=float(data["w1"]),
@@ -233,8 +237,12 @@ def onehot_probabilities(
     probs = np.full((num_classes, *labels.shape), rest, dtype=np.float32)
     probs[:, ~valid] = 1.0 / num_classes
     idx = np.where(valid, labels, 0).astype(np.intp)
-    np.put_along_axis(probs, idx[None], np.where(valid, confidence, 1.0 / num_classes)[None]
-                      .astype(np.float32), axis=0)
+    np.put_along_axis(
+        probs,
+        idx[None],
+        np.where(valid, confidence, 1.0 / num_classes)[None].astype(np.float32),
+        axis=0,
+    )
     return probs
 
 
@@ -301,8 +309,9 @@ def landcover_probabilities(
         dst = scheme(dst_scheme)
         index = np.full(256, IGNORE, dtype=np.int64)
         index[np.asarray(dst.ids)] = np.arange(dst.num_classes)
-        probs = onehot_probabilities(np.where(valid, index[mapped], IGNORE), dst.num_classes,
-                                     confidence)
+        probs = onehot_probabilities(
+            np.where(valid, index[mapped], IGNORE), dst.num_classes, confidence
+        )
     elif data.shape[0] == 1 + src.num_classes:
         probs = map_probabilities(data[1:].astype(np.float32), src_scheme, dst_scheme)
         probs[:, ~valid] = np.float32(1.0 / probs.shape[0])
@@ -324,8 +333,9 @@ def unary_from_probabilities(probs: np.ndarray, eps: float = DEFAULT_EPS) -> np.
 # ------------------------------------------------------------------------------------- pairwise
 
 
-def _check_inputs(probs: np.ndarray, image: np.ndarray | None, params: CRFParams,
-                  height: np.ndarray | None) -> tuple[int, int]:
+def _check_inputs(
+    probs: np.ndarray, image: np.ndarray | None, params: CRFParams, height: np.ndarray | None
+) -> tuple[int, int]:
     if probs.ndim != 3:
         raise ValueError(f"probabilities must be (C, H, W); got shape {probs.shape}")
     _, h, w = probs.shape
@@ -349,8 +359,10 @@ def _check_inputs(probs: np.ndarray, image: np.ndarray | None, params: CRFParams
             )
     if params.theta_height is not None:
         if height is None:
-            raise ValueError(f"preset {params.name!r} uses a height feature (theta_height) but no "
-                             "height (DSM - DEM) raster was given")
+            raise ValueError(
+                f"preset {params.name!r} uses a height feature (theta_height) but no "
+                "height (DSM - DEM) raster was given"
+            )
         if height.shape != (h, w):
             raise ValueError(f"height must be (H, W) = ({h}, {w}); got {height.shape}")
     return h, w
@@ -370,8 +382,8 @@ def pairwise_features(
     (``origin`` added). Non-finite imagery or height values are set to 0 (callers mask them).
     """
     h, w = shape
-    rows = (np.arange(h, dtype=np.float64) + origin[0])
-    cols = (np.arange(w, dtype=np.float64) + origin[1])
+    rows = np.arange(h, dtype=np.float64) + origin[0]
+    cols = np.arange(w, dtype=np.float64) + origin[1]
     rr = np.repeat(rows, w)
     cc = np.tile(cols, h)
     n_bil = 2 + params.num_bands + (params.theta_height is not None)
@@ -422,17 +434,26 @@ def dense_crf(
     crf.setUnaryEnergy(unary_from_probabilities(probs, eps))
     bil, gau = pairwise_features((h, w), params, image, height, origin)
     if params.w1 > 0:
-        crf.addPairwiseEnergy(bil, compat=float(params.w1), kernel=dcrf.DIAG_KERNEL,
-                              normalization=dcrf.NORMALIZE_SYMMETRIC)
+        crf.addPairwiseEnergy(
+            bil,
+            compat=float(params.w1),
+            kernel=dcrf.DIAG_KERNEL,
+            normalization=dcrf.NORMALIZE_SYMMETRIC,
+        )
     if params.w2 > 0:
-        crf.addPairwiseEnergy(gau, compat=float(params.w2), kernel=dcrf.DIAG_KERNEL,
-                              normalization=dcrf.NORMALIZE_SYMMETRIC)
+        crf.addPairwiseEnergy(
+            gau,
+            compat=float(params.w2),
+            kernel=dcrf.DIAG_KERNEL,
+            normalization=dcrf.NORMALIZE_SYMMETRIC,
+        )
     q = np.asarray(crf.inference(int(params.iterations)), dtype=np.float32)
     return q.reshape(c, h, w)
 
 
-def labels_from_marginals(q: np.ndarray, valid: np.ndarray | None = None,
-                          dst_scheme: str = CRF_SCHEME) -> np.ndarray:
+def labels_from_marginals(
+    q: np.ndarray, valid: np.ndarray | None = None, dst_scheme: str = CRF_SCHEME
+) -> np.ndarray:
     """Argmax of ``Q`` as uint8 class ids of ``dst_scheme``; 255 where ``valid`` is False."""
     ids = np.asarray(scheme(dst_scheme).ids, dtype=np.uint8)
     out = ids[np.argmax(q, axis=0)]
@@ -468,7 +489,8 @@ def refine_landcover(
     Returns:
         uint8 ``(H, W)`` ids of the ``crf7`` scheme; 255 where the land cover has no data.
     """
-    probs, valid = landcover_probabilities(landcover, src_scheme, confidence=confidence,
-                                           nodata=nodata)
+    probs, valid = landcover_probabilities(
+        landcover, src_scheme, confidence=confidence, nodata=nodata
+    )
     q = dense_crf(probs, image, params, height=height, origin=origin)
     return labels_from_marginals(q, valid)

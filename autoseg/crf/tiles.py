@@ -71,8 +71,10 @@ class Window:
 
     def relative(self, inner: Window) -> tuple[slice, slice]:
         """Slices of ``inner`` (inside this window) in this window's own array."""
-        return (slice(inner.row - self.row, inner.row - self.row + inner.height),
-                slice(inner.col - self.col, inner.col - self.col + inner.width))
+        return (
+            slice(inner.row - self.row, inner.row - self.row + inner.height),
+            slice(inner.col - self.col, inner.col - self.col + inner.width),
+        )
 
 
 @dataclass(frozen=True)
@@ -109,13 +111,20 @@ def plan_tiles(shape: tuple[int, int], tile: int, halo: int) -> list[Tile]:
     tiles = []
     for i in range(n_r):
         for j in range(n_c):
-            core = Window(i * tile, j * tile, min(tile, rows - i * tile),
-                          min(tile, cols - j * tile))
+            core = Window(
+                i * tile, j * tile, min(tile, rows - i * tile), min(tile, cols - j * tile)
+            )
             r0, c0 = max(0, core.row - halo), max(0, core.col - halo)
             r1 = min(rows, core.row + core.height + halo)
             c1 = min(cols, core.col + core.width + halo)
-            tiles.append(Tile((i, j), core, Window(r0, c0, r1 - r0, c1 - c0),
-                              (i > 0, i < n_r - 1, j > 0, j < n_c - 1)))
+            tiles.append(
+                Tile(
+                    (i, j),
+                    core,
+                    Window(r0, c0, r1 - r0, c1 - c0),
+                    (i > 0, i < n_r - 1, j > 0, j < n_c - 1),
+                )
+            )
     return tiles
 
 
@@ -217,15 +226,19 @@ def read_window(inputs: RasterInputs, window: Window) -> dict[str, np.ndarray | 
     landcover = np.concatenate(bands) if len(bands) > 1 else labels[None]
     h = None
     if inputs.height is not None:
-        with rasterio.open(inputs.height) as hs, WarpedVRT(
-            hs, resampling=Resampling.bilinear, nodata=np.nan, dtype="float32", **grid
-        ) as vrt:
+        with (
+            rasterio.open(inputs.height) as hs,
+            WarpedVRT(
+                hs, resampling=Resampling.bilinear, nodata=np.nan, dtype="float32", **grid
+            ) as vrt,
+        ):
             h = vrt.read(1, window=rw, out_dtype="float32")
     return {"landcover": landcover, "image": image, "height": h, "nodata": nodata}
 
 
-def refine_window(inputs: RasterInputs, params: CRFParams, tile: Tile, halo: int
-                  ) -> tuple[Tile, np.ndarray, np.ndarray, np.ndarray]:
+def refine_window(
+    inputs: RasterInputs, params: CRFParams, tile: Tile, halo: int
+) -> tuple[Tile, np.ndarray, np.ndarray, np.ndarray]:
     """Refine one tile's window (runs on a worker).
 
     Returns:
@@ -233,10 +246,16 @@ def refine_window(inputs: RasterInputs, params: CRFParams, tile: Tile, halo: int
         ``(h, w)`` and the land cover's valid mask ``(h, w)`` over the window.
     """
     data = read_window(inputs, tile.window)
-    probs, valid = landcover_probabilities(data["landcover"], inputs.src_scheme,
-                                           confidence=inputs.confidence, nodata=data["nodata"])
-    q = dense_crf(probs, data["image"], params, height=data["height"],
-                  origin=(tile.window.row, tile.window.col))
+    probs, valid = landcover_probabilities(
+        data["landcover"], inputs.src_scheme, confidence=inputs.confidence, nodata=data["nodata"]
+    )
+    q = dense_crf(
+        probs,
+        data["image"],
+        params,
+        height=data["height"],
+        origin=(tile.window.row, tile.window.col),
+    )
     w = blend_weights(tile, halo)
     q *= w[None]
     return tile, q, w, valid
@@ -246,9 +265,13 @@ def refine_window(inputs: RasterInputs, params: CRFParams, tile: Tile, halo: int
 
 
 @contextmanager
-def dask_client(client: object | None = None, scheduler: str | None = None,
-                n_workers: int | None = None, memory_limit: str | None = "auto",
-                processes: bool = True) -> Iterator[object]:
+def dask_client(
+    client: object | None = None,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    memory_limit: str | None = "auto",
+    processes: bool = True,
+) -> Iterator[object]:
     """A ``distributed.Client``: the one given, one connected to ``scheduler``, or a local one.
 
     A local cluster has ``n_workers`` single-threaded workers (default: the CPU count; pydensecrf
@@ -268,8 +291,13 @@ def dask_client(client: object | None = None, scheduler: str | None = None,
             c.close()
         return
     n = n_workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
-                           memory_limit=memory_limit, dashboard_address=None)
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=processes,
+        memory_limit=memory_limit,
+        dashboard_address=None,
+    )
     c = Client(cluster)
     try:
         yield c
@@ -342,15 +370,20 @@ def refine_raster(
             f"preset {params.name!r} expects {params.num_bands} imagery bands "
             f"{list(params.bands)}; {len(inputs.bands)} band indexes were given"
         )
-    for label, p in (("land cover", inputs.landcover), ("imagery", inputs.imagery),
-                     ("height", inputs.height)):
+    for label, p in (
+        ("land cover", inputs.landcover),
+        ("imagery", inputs.imagery),
+        ("height", inputs.height),
+    ):
         if p is not None and not Path(p).exists():
             raise FileNotFoundError(f"{label} raster {p} does not exist")
     crs, transform, rows, cols = _grid(inputs.imagery)
     with rasterio.open(inputs.imagery) as img:
         if max(inputs.bands) > img.count or min(inputs.bands) < 1:
-            raise ValueError(f"imagery {inputs.imagery} has {img.count} bands; band indexes "
-                             f"{list(inputs.bands)} are out of range (1-based)")
+            raise ValueError(
+                f"imagery {inputs.imagery} has {img.count} bands; band indexes "
+                f"{list(inputs.bands)} are out of range (1-based)"
+            )
     halo = default_halo(params, tile) if halo is None else int(halo)
     tiles = plan_tiles((rows, cols), tile, halo)
     block = _block_size(tile)
@@ -364,8 +397,11 @@ def refine_raster(
     need: dict[tuple[int, int], int] = {}
     for t in tiles:
         for idx, core in cores.items():
-            if abs(idx[0] - t.index[0]) <= 1 and abs(idx[1] - t.index[1]) <= 1 and \
-                    t.window.intersect(core) is not None:
+            if (
+                abs(idx[0] - t.index[0]) <= 1
+                and abs(idx[1] - t.index[1]) <= 1
+                and t.window.intersect(core) is not None
+            ):
                 need[idx] = need.get(idx, 0) + 1
     acc: dict[tuple[int, int], list] = {}
     counts = np.zeros(len(ids), dtype=np.int64)
@@ -373,16 +409,27 @@ def refine_raster(
     with tempfile.TemporaryDirectory(dir=out_path.parent, prefix=".crf-") as tmp:
         tmp_tif = Path(tmp) / "refined.tif"
         profile = {
-            "driver": "GTiff", "width": cols, "height": rows, "count": 1, "dtype": "uint8",
-            "crs": crs, "transform": transform, "nodata": IGNORE, "tiled": True,
-            "blockxsize": block, "blockysize": block, "compress": "deflate",
+            "driver": "GTiff",
+            "width": cols,
+            "height": rows,
+            "count": 1,
+            "dtype": "uint8",
+            "crs": crs,
+            "transform": transform,
+            "nodata": IGNORE,
+            "tiled": True,
+            "blockxsize": block,
+            "blockysize": block,
+            "compress": "deflate",
             "BIGTIFF": "IF_SAFER",
         }
-        with rasterio.open(tmp_tif, "w", **profile) as dst, dask_client(
-            client, scheduler, n_workers, memory_limit, processes
-        ) as cl:
-            dst.write_colormap(1, {cid: (*col, 255) for cid, col in
-                                   zip(classes.ids, classes.colors, strict=True)})
+        with (
+            rasterio.open(tmp_tif, "w", **profile) as dst,
+            dask_client(client, scheduler, n_workers, memory_limit, processes) as cl,
+        ):
+            dst.write_colormap(
+                1, {cid: (*col, 255) for cid, col in zip(classes.ids, classes.colors, strict=True)}
+            )
             n_workers_used = len(cl.scheduler_info()["workers"])  # type: ignore[attr-defined]
             limit = max_in_flight or (2 * max(1, n_workers_used) + 1)
             from distributed import as_completed
@@ -402,8 +449,7 @@ def refine_raster(
                 labels = np.where(valid, labels, np.uint8(IGNORE)).astype(np.uint8)
                 counts[:] += np.bincount(np.searchsorted(ids, labels[valid]), minlength=len(ids))
                 core = cores[idx]
-                dst.write(labels, 1, window=RioWindow(core.col, core.row, core.width,
-                                                      core.height))
+                dst.write(labels, 1, window=RioWindow(core.col, core.row, core.width, core.height))
 
             for fut in futures:
                 t, q, w, valid = fut.result()
@@ -417,9 +463,11 @@ def refine_raster(
                     src_sl = t.window.relative(part)
                     dst_sl = core.relative(part)
                     if idx not in acc:
-                        acc[idx] = [np.zeros((len(ids), core.height, core.width), np.float32),
-                                    np.zeros((core.height, core.width), np.float32),
-                                    np.zeros((core.height, core.width), bool)]
+                        acc[idx] = [
+                            np.zeros((len(ids), core.height, core.width), np.float32),
+                            np.zeros((core.height, core.width), np.float32),
+                            np.zeros((core.height, core.width), bool),
+                        ]
                     a = acc[idx]
                     a[0][(slice(None), *dst_sl)] += q[(slice(None), *src_sl)]
                     a[1][dst_sl] += w[src_sl]
@@ -434,11 +482,23 @@ def refine_raster(
                     futures.add(cl.submit(refine_window, i_fut, p_fut, nxt, halo, pure=False))
             if acc:
                 raise RuntimeError(f"internal error: core tiles {sorted(acc)} never completed")
-        rio_copy(str(tmp_tif), str(out_path), driver="COG", COMPRESS="DEFLATE",
-                 BLOCKSIZE=str(block), OVERVIEW_RESAMPLING="MODE", BIGTIFF="IF_SAFER")
+        rio_copy(
+            str(tmp_tif),
+            str(out_path),
+            driver="COG",
+            COMPRESS="DEFLATE",
+            BLOCKSIZE=str(block),
+            OVERVIEW_RESAMPLING="MODE",
+            BIGTIFF="IF_SAFER",
+        )
     return RefineResult(
-        path=out_path, shape=(rows, cols), tiles=len(tiles), halo=halo, tile=tile,
-        seconds=time.perf_counter() - t0, workers=n_workers_used,
+        path=out_path,
+        shape=(rows, cols),
+        tiles=len(tiles),
+        halo=halo,
+        tile=tile,
+        seconds=time.perf_counter() - t0,
+        workers=n_workers_used,
         class_counts={n: int(c) for n, c in zip(classes.names, counts, strict=True)},
     )
 
@@ -476,16 +536,21 @@ def refine_cache_key(inputs: RasterInputs, params: CRFParams, tile: int, halo: i
     d["height"] = _file_stamp(inputs.height)
     p = params.to_dict()
     blob = json.dumps(
-        {"inputs": d,
-         "params": {k: p[k] for k in sorted(p) if k not in _DESCRIPTIVE},
-         "tile": tile, "halo": halo},
-        sort_keys=True, default=str,
+        {
+            "inputs": d,
+            "params": {k: p[k] for k in sorted(p) if k not in _DESCRIPTIVE},
+            "tile": tile,
+            "halo": halo,
+        },
+        sort_keys=True,
+        default=str,
     )
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def cached_refined_path(cache_dir: str | Path, inputs: RasterInputs, params: CRFParams,
-                        tile: int, halo: int | None) -> Path:
+def cached_refined_path(
+    cache_dir: str | Path, inputs: RasterInputs, params: CRFParams, tile: int, halo: int | None
+) -> Path:
     """Where :func:`refine_raster_cached` keeps a refinement (``landcover-crf-<key>.tif``)."""
     return Path(cache_dir) / f"landcover-crf-{refine_cache_key(inputs, params, tile, halo)}.tif"
 

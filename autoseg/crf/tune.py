@@ -66,13 +66,16 @@ def read_reference(path: str, imagery: str, window: Window, reference_scheme: st
     from rasterio.windows import Window as RioWindow
 
     with rasterio.open(imagery) as img:
-        grid = {"crs": img.crs, "transform": img.transform, "height": img.height,
-                "width": img.width}
+        grid = {
+            "crs": img.crs,
+            "transform": img.transform,
+            "height": img.height,
+            "width": img.width,
+        }
     with rasterio.open(path) as ref:
         nodata = IGNORE if ref.nodata is None else int(ref.nodata)
         with WarpedVRT(ref, resampling=Resampling.nearest, nodata=nodata, **grid) as vrt:
-            raw = vrt.read(1, window=RioWindow(window.col, window.row, window.width,
-                                                window.height))
+            raw = vrt.read(1, window=RioWindow(window.col, window.row, window.width, window.height))
     lab = np.where(raw == nodata, IGNORE, raw).astype(np.int64)
     mapped = lookup_table(reference_scheme, CRF_SCHEME)[np.clip(lab, 0, 255)].astype(np.int64)
     ids = np.asarray(scheme(CRF_SCHEME).ids)
@@ -81,20 +84,26 @@ def read_reference(path: str, imagery: str, window: Window, reference_scheme: st
     return np.where(lab == IGNORE, IGNORE, index[mapped])
 
 
-def load_samples(inputs: RasterInputs, reference: str, windows: list[Window],
-                 reference_scheme: str = CRF_SCHEME) -> list[Sample]:
+def load_samples(
+    inputs: RasterInputs, reference: str, windows: list[Window], reference_scheme: str = CRF_SCHEME
+) -> list[Sample]:
     """Read the tuning samples (each window of land cover, imagery, height and reference)."""
     out = []
     for w in windows:
         data = read_window(inputs, w)
-        probs, valid = landcover_probabilities(data["landcover"], inputs.src_scheme,
-                                               confidence=inputs.confidence,
-                                               nodata=data["nodata"])
+        probs, valid = landcover_probabilities(
+            data["landcover"],
+            inputs.src_scheme,
+            confidence=inputs.confidence,
+            nodata=data["nodata"],
+        )
         target = read_reference(reference, inputs.imagery, w, reference_scheme)
         target = np.where(valid, target, IGNORE)
         if not (target != IGNORE).any():
-            raise ValueError(f"tuning window {w} has no pixel with both land cover and reference; "
-                             "choose windows inside both rasters")
+            raise ValueError(
+                f"tuning window {w} has no pixel with both land cover and reference; "
+                "choose windows inside both rasters"
+            )
         out.append(Sample(probs, data["image"], target, data["height"], (w.row, w.col)))
     return out
 
@@ -117,9 +126,15 @@ class SearchSpace:
                 raise ValueError(f"search range {name} must be 0 < low < high; got {r}")
 
 
-def suggest(trial: Any, num_bands: int, space: SearchSpace = SearchSpace(),
-            iterations: int = 5, bands: tuple[str, ...] = ()) -> CRFParams:
+def suggest(
+    trial: Any,
+    num_bands: int,
+    space: SearchSpace = SearchSpace(),
+    iterations: int = 5,
+    bands: tuple[str, ...] = (),
+) -> CRFParams:
     """Draw :class:`CRFParams` from an Optuna ``trial`` over ``space``."""
+
     def f(name: str, r: tuple[float, float]) -> float:
         return float(trial.suggest_float(name, r[0], r[1], log=True))
 
@@ -138,8 +153,12 @@ def suggest(trial: Any, num_bands: int, space: SearchSpace = SearchSpace(),
 
 def trial_values(params: CRFParams) -> dict[str, float]:
     """``params`` as Optuna trial values (for ``study.enqueue_trial``: start from a preset)."""
-    v = {"w1": params.w1, "w2": params.w2, "theta_alpha": params.theta_alpha,
-         "theta_gamma": params.theta_gamma}
+    v = {
+        "w1": params.w1,
+        "w2": params.w2,
+        "theta_alpha": params.theta_alpha,
+        "theta_gamma": params.theta_gamma,
+    }
     v.update({f"theta_beta_{b}": t for b, t in enumerate(params.theta_beta)})
     if params.theta_height is not None:
         v["theta_height"] = params.theta_height
@@ -148,11 +167,13 @@ def trial_values(params: CRFParams) -> dict[str, float]:
 
 def clamp_to_space(params: CRFParams, space: SearchSpace) -> CRFParams:
     """``params`` with every value clipped into ``space`` (so a preset can seed a study)."""
+
     def c(v: float, r: tuple[float, float]) -> float:
         return float(min(max(v, r[0]), r[1]))
 
     return params.with_values(
-        w1=c(params.w1, space.w1), w2=c(params.w2, space.w2),
+        w1=c(params.w1, space.w1),
+        w2=c(params.w2, space.w2),
         theta_alpha=c(params.theta_alpha, space.theta_alpha),
         theta_gamma=c(params.theta_gamma, space.theta_gamma),
         theta_beta=tuple(c(t, space.theta_beta) for t in params.theta_beta),
@@ -174,8 +195,9 @@ def _average(rows: list[dict[str, float]], weights: list[int]) -> dict[str, floa
     return {k: float(np.average([r[k] for r in rows], weights=w)) for k in rows[0]}
 
 
-def evaluate(params: CRFParams | None, samples: list[Sample],
-             objective: Objective = "boundary") -> dict[str, float]:
+def evaluate(
+    params: CRFParams | None, samples: list[Sample], objective: Objective = "boundary"
+) -> dict[str, float]:
     """Score ``params`` on ``samples`` (``None``: the unrefined land cover, the "none" row).
 
     Returns:
@@ -234,40 +256,58 @@ class FrameSearchSpace:
     boundary_width: tuple[float, float] = (0.5, 30.0)
 
 
-def suggest_frame_refiner(trial: Any, space: FrameSearchSpace = FrameSearchSpace(),
-                          iterations: int = 5) -> dict[str, Any]:
+def suggest_frame_refiner(
+    trial: Any, space: FrameSearchSpace = FrameSearchSpace(), iterations: int = 5
+) -> dict[str, Any]:
     """Draw the frame refiner's settings from an Optuna ``trial``.
 
     Returns:
         keyword arguments of :class:`autoseg.refine.crf.CRFRefiner` (``params``,
         ``min_confidence``, ``max_confidence``, ``boundary_width``).
     """
+
     def f(name: str, r: tuple[float, float], log: bool = True) -> float:
         return float(trial.suggest_float(name, r[0], r[1], log=log))
 
     params = CRFParams(
-        w1=f("w1", space.w1), w2=f("w2", space.w2), theta_alpha=f("theta_alpha", space.theta_alpha),
+        w1=f("w1", space.w1),
+        w2=f("w2", space.w2),
+        theta_alpha=f("theta_alpha", space.theta_alpha),
         theta_gamma=f("theta_gamma", space.theta_gamma),
-        theta_beta=(f("theta_beta_0", space.theta_beta),), iterations=iterations,
-        name="thermal-frame", bands=("thermal",),
+        theta_beta=(f("theta_beta_0", space.theta_beta),),
+        iterations=iterations,
+        name="thermal-frame",
+        bands=("thermal",),
     )
     c_max = f("max_confidence", space.max_confidence, log=False)
     ratio = f("min_ratio", space.min_ratio, log=False)
-    return {"params": params, "max_confidence": c_max, "min_confidence": c_max * ratio,
-            "boundary_width": f("boundary_width", space.boundary_width)}
+    return {
+        "params": params,
+        "max_confidence": c_max,
+        "min_confidence": c_max * ratio,
+        "boundary_width": f("boundary_width", space.boundary_width),
+    }
 
 
-def frame_trial_values(params: CRFParams, min_confidence: float, max_confidence: float,
-                       boundary_width: float) -> dict[str, float]:
+def frame_trial_values(
+    params: CRFParams, min_confidence: float, max_confidence: float, boundary_width: float
+) -> dict[str, float]:
     """Frame refiner settings as Optuna trial values (to enqueue the current preset first)."""
-    return {"w1": params.w1, "w2": params.w2, "theta_alpha": params.theta_alpha,
-            "theta_gamma": params.theta_gamma, "theta_beta_0": params.theta_beta[0],
-            "max_confidence": max_confidence, "min_ratio": min_confidence / max_confidence,
-            "boundary_width": boundary_width}
+    return {
+        "w1": params.w1,
+        "w2": params.w2,
+        "theta_alpha": params.theta_alpha,
+        "theta_gamma": params.theta_gamma,
+        "theta_beta_0": params.theta_beta[0],
+        "max_confidence": max_confidence,
+        "min_ratio": min_confidence / max_confidence,
+        "boundary_width": boundary_width,
+    }
 
 
-def evaluate_frames(refiner: Any | None, samples: list[FrameSample],
-                    num_classes: int) -> dict[str, float]:
+def evaluate_frames(
+    refiner: Any | None, samples: list[FrameSample], num_classes: int
+) -> dict[str, float]:
     """Score a frame refiner (``None``: the projection itself) on ``samples``.
 
     Returns:

@@ -32,8 +32,11 @@ from autoseg.refine.registry import register
 UNKNOWN = 255
 
 #: The unary's settings where neither the caller nor the preset's ``refiner:`` block gives them.
-UNARY_DEFAULTS: dict[str, float] = {"min_confidence": 0.4, "max_confidence": 0.9,
-                                    "boundary_width": 8.0}
+UNARY_DEFAULTS: dict[str, float] = {
+    "min_confidence": 0.4,
+    "max_confidence": 0.9,
+    "boundary_width": 8.0,
+}
 
 
 def class_boundaries(labels: np.ndarray, unknown: int = UNKNOWN) -> np.ndarray:
@@ -63,8 +66,9 @@ def boundary_confidence(
     if not edges.any():
         return np.full(labels.shape, max_confidence, dtype=np.float32)
     d = distance_transform_edt(~edges).astype(np.float32)
-    return (min_confidence + (max_confidence - min_confidence) * (1.0 - np.exp(-d / width))
-            ).astype(np.float32)
+    return (min_confidence + (max_confidence - min_confidence) * (1.0 - np.exp(-d / width))).astype(
+        np.float32
+    )
 
 
 @dataclass
@@ -100,8 +104,10 @@ class CRFRefiner:
         block = self.params.extra.get("refiner") or {}
         unknown = set(block) - set(UNARY_DEFAULTS)
         if unknown:
-            raise ValueError(f"preset {self.params.name!r}: unknown refiner keys "
-                             f"{sorted(unknown)}; known: {sorted(UNARY_DEFAULTS)}")
+            raise ValueError(
+                f"preset {self.params.name!r}: unknown refiner keys "
+                f"{sorted(unknown)}; known: {sorted(UNARY_DEFAULTS)}"
+            )
         for key, default in UNARY_DEFAULTS.items():
             if getattr(self, key) is None:
                 setattr(self, key, float(block.get(key, default)))
@@ -111,8 +117,10 @@ class CRFRefiner:
                 f"{self.params.name!r} has {self.params.num_bands} theta_beta values"
             )
         if not 0.0 < self.min_confidence <= self.max_confidence < 1.0:
-            raise ValueError("need 0 < min_confidence <= max_confidence < 1; got "
-                             f"{self.min_confidence}, {self.max_confidence}")
+            raise ValueError(
+                "need 0 < min_confidence <= max_confidence < 1; got "
+                f"{self.min_confidence}, {self.max_confidence}"
+            )
         if self.boundary_width <= 0:
             raise ValueError(f"boundary_width must be > 0 pixels; got {self.boundary_width}")
 
@@ -121,8 +129,12 @@ class CRFRefiner:
         known = projected != UNKNOWN
         ids = np.unique(projected[known])
         k = ids.size
-        conf = boundary_confidence(projected, min_confidence=self.min_confidence,
-                                   max_confidence=self.max_confidence, width=self.boundary_width)
+        conf = boundary_confidence(
+            projected,
+            min_confidence=self.min_confidence,
+            max_confidence=self.max_confidence,
+            width=self.boundary_width,
+        )
         conf = np.maximum(conf, np.float32(1.0 / k + 1e-3)) if k > 1 else conf
         rest = (1.0 - conf) / max(k - 1, 1)
         probs = np.broadcast_to(rest, (k, *projected.shape)).copy()
@@ -146,8 +158,10 @@ class CRFRefiner:
         if image.ndim == 3 and image.shape[-1] in (3, 4):
             image = image[..., 0]
         if image.shape != projected.shape or projected.ndim != 2:
-            raise ValueError(f"thermal frame {image.shape} and projected labels "
-                             f"{projected.shape} must be the same (H, W)")
+            raise ValueError(
+                f"thermal frame {image.shape} and projected labels "
+                f"{projected.shape} must be the same (H, W)"
+            )
         known = projected != UNKNOWN
         if np.unique(projected[known]).size < 2:
             return projected.astype(np.uint8, copy=True)

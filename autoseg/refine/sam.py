@@ -126,9 +126,7 @@ class SamArchitecture:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
-            raise ValueError(
-                f"unknown SAM architecture keys {unknown}; allowed: {sorted(known)}"
-            )
+            raise ValueError(f"unknown SAM architecture keys {unknown}; allowed: {sorted(known)}")
         kw = dict(values)
         if "encoder_global_attn_indexes" in kw:
             idx = kw["encoder_global_attn_indexes"]
@@ -383,8 +381,14 @@ def resolve_device(device: str | None = "auto") -> str:
     return str(device)
 
 
-_DTYPES = {"fp32": None, "float32": None, "bf16": "bfloat16", "bfloat16": "bfloat16",
-           "fp16": "float16", "float16": "float16"}
+_DTYPES = {
+    "fp32": None,
+    "float32": None,
+    "bf16": "bfloat16",
+    "bfloat16": "bfloat16",
+    "fp16": "float16",
+    "float16": "float16",
+}
 
 
 def resolve_precision(precision: str, device: str) -> str:
@@ -637,11 +641,16 @@ class SamGenerator:
         self._options: dict[str, Any] = dict(
             checkpoint=None if checkpoint is None else str(checkpoint),
             model_type=model_type,
-            architecture=None if architecture is None
+            architecture=None
+            if architecture is None
             else SamArchitecture.from_mapping(architecture).to_dict(),
-            device=device, precision=precision, decoder_precision=decoder_precision,
-            points_per_batch=points_per_batch, batch_size=batch_size,
-            cache_dir=None if cache_dir is None else str(cache_dir), num_threads=num_threads,
+            device=device,
+            precision=precision,
+            decoder_precision=decoder_precision,
+            points_per_batch=points_per_batch,
+            batch_size=batch_size,
+            cache_dir=None if cache_dir is None else str(cache_dir),
+            num_threads=num_threads,
             **amg,
         )
         import torch
@@ -672,8 +681,13 @@ class SamGenerator:
         self.cache = None if cache_dir is None else MaskCache(cache_dir, self.settings_key)
         log.info(
             "SAM generator: %s on %s (encoder %s, decoder %s), %d x %d points, %d per batch%s",
-            self.model_type, self.device, self.precision, self.decoder_precision,
-            self.settings.points_per_side, self.settings.points_per_side, self.points_per_batch,
+            self.model_type,
+            self.device,
+            self.precision,
+            self.decoder_precision,
+            self.settings.points_per_side,
+            self.settings.points_per_side,
+            self.points_per_batch,
             f", mask cache {self.cache.directory}" if self.cache else "",
         )
 
@@ -732,11 +746,13 @@ class SamGenerator:
 
         out: list[Segments] = []
         for start in range(0, len(images), self.batch_size):
-            chunk = [np.ascontiguousarray(np.repeat(im[..., None], 3, axis=2))
-                     for im in images[start:start + self.batch_size]]
+            chunk = [
+                np.ascontiguousarray(np.repeat(im[..., None], 3, axis=2))
+                for im in images[start : start + self.batch_size]
+            ]
             feats, sizes = self._encode(chunk)
             for i, rgb in enumerate(chunk):
-                self._predictor.preset(rgb, feats[i:i + 1], sizes[i])
+                self._predictor.preset(rgb, feats[i : i + 1], sizes[i])
                 try:
                     with torch.inference_mode(), _autocast(self.decoder_precision, self.device):
                         records = self._amg.generate(rgb)

@@ -199,7 +199,8 @@ def call_with_retry(
         where: what the call is for (named in errors).
         policy: attempts and delays (default :class:`RetryPolicy`).
         what: a short description of the call for logs ("search", "read tile 3/8").
-        sleep, rng: injectable for tests.
+        sleep: how to wait (injectable for tests).
+        rng: the jitter's random generator (injectable for tests).
         on_retry: called with ``(attempt, exception, delay)`` before each wait.
 
     Raises:

@@ -25,13 +25,23 @@ def scene(h=128, w=128, seed=0, noise=4.0):
     yy, xx = np.mgrid[0:h, 0:w]
     truth = np.where(xx < 50 + 10 * np.sin(yy / 9), 0, 1)
     truth = np.where((yy - 90) ** 2 + (xx - 95) ** 2 < 15**2, 5, truth)
-    colors = np.array([[30, 60, 120], [40, 110, 50], [120, 160, 60], [150, 140, 70],
-                       [70, 80, 120], [200, 90, 80], [170, 150, 130]])
+    colors = np.array(
+        [
+            [30, 60, 120],
+            [40, 110, 50],
+            [120, 160, 60],
+            [150, 140, 70],
+            [70, 80, 120],
+            [200, 90, 80],
+            [170, 150, 130],
+        ]
+    )
     img = colors[truth].transpose(2, 0, 1).astype(np.float32) + rng.normal(0, noise, (3, h, w))
     dw = DW_OF_CRF7[truth]
     coarse = dw[5::10, 5::10].repeat(10, 0).repeat(10, 1)
-    coarse = np.pad(coarse, ((0, max(0, h - coarse.shape[0])), (0, max(0, w - coarse.shape[1]))),
-                    mode="edge")
+    coarse = np.pad(
+        coarse, ((0, max(0, h - coarse.shape[0])), (0, max(0, w - coarse.shape[1]))), mode="edge"
+    )
     return truth, img.astype(np.float32), coarse[:h, :w].astype(np.uint8)
 
 
@@ -43,7 +53,12 @@ def test_presets_are_the_papers():
     assert p.bands == ("red", "green", "blue", "nir")
     r = load_preset("rgb")
     assert (r.w1, r.w2, r.theta_gamma, r.theta_alpha, r.theta_beta) == (
-        47.2, 2.63, 33.3, 149.0, (1.14, 1.14, 1.14))
+        47.2,
+        2.63,
+        33.3,
+        149.0,
+        (1.14, 1.14, 1.14),
+    )
 
 
 def test_preset_roundtrip_and_errors(tmp_path):
@@ -53,8 +68,9 @@ def test_preset_roundtrip_and_errors(tmp_path):
     assert q == p and q.extra["description"] == "test"
     with pytest.raises(KeyError, match="unknown CRF preset 'nope'"):
         load_preset("nope")
-    (tmp_path / "bad.yaml").write_text("w1: 1\nw2: 1\ntheta_alpha: 1\ntheta_gamma: 1\n"
-                                       "theta_beta: [1, 2]\nbands: [r]\n")
+    (tmp_path / "bad.yaml").write_text(
+        "w1: 1\nw2: 1\ntheta_alpha: 1\ntheta_gamma: 1\ntheta_beta: [1, 2]\nbands: [r]\n"
+    )
     with pytest.raises(ValueError, match="one bandwidth per band"):
         load_preset(tmp_path / "bad.yaml")
     with pytest.raises(ValueError, match="must be > 0"):
@@ -76,8 +92,9 @@ def test_onehot_and_mapping():
     dw[[2, 4, 8, 0], 0, 0] = [0.3, 0.2, 0.1, 0.4]
     m = map_probabilities(dw, "dynamic-world")
     np.testing.assert_allclose(m[:, 0, 0], [0.4, 0, 0.5, 0, 0, 0, 0.1], atol=1e-6)
-    probs, valid = landcover_probabilities(np.concatenate([np.zeros((1, 1, 1)), dw]),
-                                           "dynamic-world")
+    probs, valid = landcover_probabilities(
+        np.concatenate([np.zeros((1, 1, 1)), dw]), "dynamic-world"
+    )
     np.testing.assert_allclose(probs[:, 0, 0], m[:, 0, 0])
     assert valid.all()
     with pytest.raises(ValueError, match="1 band .* or 10"):

@@ -9,8 +9,17 @@ from autoseg.crf.tiles import RasterInputs, Window, blend_weights, plan_tiles, r
 CRS = "EPSG:32633"
 ORIGIN = (500000.0, 4200000.0)
 DW_OF_CRF7 = np.array([0, 1, 2, 5, 3, 6, 7])
-COLORS = np.array([[30, 60, 120], [40, 110, 50], [120, 160, 60], [150, 140, 70],
-                   [70, 80, 120], [200, 90, 80], [170, 150, 130]])
+COLORS = np.array(
+    [
+        [30, 60, 120],
+        [40, 110, 50],
+        [120, 160, 60],
+        [150, 140, 70],
+        [70, 80, 120],
+        [200, 90, 80],
+        [170, 150, 130],
+    ]
+)
 
 
 def make_scene(tmp_path, size=256, seed=0):
@@ -26,21 +35,44 @@ def make_scene(tmp_path, size=256, seed=0):
     coarse = dw[5::10, 5::10].astype(np.uint8)  # the 10 m product, sampled at cell centres
     coarse[0, 0] = 255  # a no-data cell
     fine = Affine(1.0, 0, ORIGIN[0], 0, -1.0, ORIGIN[1])
-    with rasterio.open(tmp_path / "img.tif", "w", driver="GTiff", width=size, height=size,
-                       count=3, dtype="uint8", crs=CRS, transform=fine) as dst:
+    with rasterio.open(
+        tmp_path / "img.tif",
+        "w",
+        driver="GTiff",
+        width=size,
+        height=size,
+        count=3,
+        dtype="uint8",
+        crs=CRS,
+        transform=fine,
+    ) as dst:
         dst.write(img)
     n = coarse.shape[0]
-    with rasterio.open(tmp_path / "lc.tif", "w", driver="GTiff", width=n, height=n, count=1,
-                       dtype="uint8", crs=CRS, nodata=255,
-                       transform=Affine(10.0, 0, ORIGIN[0], 0, -10.0, ORIGIN[1])) as dst:
+    with rasterio.open(
+        tmp_path / "lc.tif",
+        "w",
+        driver="GTiff",
+        width=n,
+        height=n,
+        count=1,
+        dtype="uint8",
+        crs=CRS,
+        nodata=255,
+        transform=Affine(10.0, 0, ORIGIN[0], 0, -10.0, ORIGIN[1]),
+    ) as dst:
         dst.write(coarse[None])
-    inputs = RasterInputs(landcover=str(tmp_path / "lc.tif"), imagery=str(tmp_path / "img.tif"),
-                          bands=(1, 2, 3), confidence=0.7)
+    inputs = RasterInputs(
+        landcover=str(tmp_path / "lc.tif"),
+        imagery=str(tmp_path / "img.tif"),
+        bands=(1, 2, 3),
+        confidence=0.7,
+    )
     return truth, inputs
 
 
-PARAMS = CRFParams(w1=10.0, w2=3.0, theta_alpha=20.0, theta_gamma=3.0,
-                   theta_beta=(10.0, 10.0, 10.0), name="test")
+PARAMS = CRFParams(
+    w1=10.0, w2=3.0, theta_alpha=20.0, theta_gamma=3.0, theta_beta=(10.0, 10.0, 10.0), name="test"
+)
 
 
 def test_plan_and_weights_cross_fade():
@@ -60,10 +92,12 @@ def test_plan_and_weights_cross_fade():
 
 def test_tiled_equals_untiled_except_a_tiny_fraction(tmp_path):
     truth, inputs = make_scene(tmp_path)
-    whole = refine_raster(inputs, PARAMS, tmp_path / "whole.tif", tile=256, halo=0,
-                          n_workers=1, processes=False)
-    tiled = refine_raster(inputs, PARAMS, tmp_path / "tiled.tif", tile=64, n_workers=1,
-                          processes=False)
+    whole = refine_raster(
+        inputs, PARAMS, tmp_path / "whole.tif", tile=256, halo=0, n_workers=1, processes=False
+    )
+    tiled = refine_raster(
+        inputs, PARAMS, tmp_path / "tiled.tif", tile=64, n_workers=1, processes=False
+    )
     assert whole.tiles == 1 and tiled.tiles == 16 and tiled.halo == 20
     with rasterio.open(whole.path) as a, rasterio.open(tiled.path) as b:
         wa, wb = a.read(1), b.read(1)
@@ -85,14 +119,19 @@ def test_tiled_equals_untiled_except_a_tiny_fraction(tmp_path):
 def test_bad_inputs(tmp_path):
     truth, inputs = make_scene(tmp_path, size=64)
     with pytest.raises(ValueError, match="expects 3 imagery bands"):
-        refine_raster(RasterInputs(inputs.landcover, inputs.imagery, bands=(1, 2)), PARAMS,
-                      tmp_path / "o.tif")
+        refine_raster(
+            RasterInputs(inputs.landcover, inputs.imagery, bands=(1, 2)), PARAMS, tmp_path / "o.tif"
+        )
     with pytest.raises(ValueError, match="out of range"):
-        refine_raster(RasterInputs(inputs.landcover, inputs.imagery, bands=(1, 2, 4)), PARAMS,
-                      tmp_path / "o.tif")
+        refine_raster(
+            RasterInputs(inputs.landcover, inputs.imagery, bands=(1, 2, 4)),
+            PARAMS,
+            tmp_path / "o.tif",
+        )
     with pytest.raises(FileNotFoundError, match="land cover raster"):
-        refine_raster(RasterInputs("nope.tif", inputs.imagery, bands=(1, 2, 3)), PARAMS,
-                      tmp_path / "o.tif")
+        refine_raster(
+            RasterInputs("nope.tif", inputs.imagery, bands=(1, 2, 3)), PARAMS, tmp_path / "o.tif"
+        )
 
 
 def test_refine_raster_cached_reuses_and_keys_on_inputs(tmp_path):
@@ -107,20 +146,23 @@ def test_refine_raster_cached_reuses_and_keys_on_inputs(tmp_path):
     assert path.name == f"landcover-crf-{refine_cache_key(inputs, PARAMS, 64, None)}.tif"
     assert sorted(p.name for p in cache.iterdir()) == [path.name]  # no temporary left
     stamp = path.stat().st_mtime_ns
-    again, res2 = refine_raster_cached(inputs, PARAMS, cache, tile=64, n_workers=1,
-                                       processes=False)
+    again, res2 = refine_raster_cached(inputs, PARAMS, cache, tile=64, n_workers=1, processes=False)
     assert again == path and res2 is None and path.stat().st_mtime_ns == stamp
     # another tiling, other parameters, a rewritten input: other keys
-    keys = {refine_cache_key(inputs, PARAMS, 64, None), refine_cache_key(inputs, PARAMS, 128, None),
-            refine_cache_key(inputs, PARAMS, 64, 8),
-            refine_cache_key(inputs, PARAMS.with_values(w1=11.0), 64, None)}
+    keys = {
+        refine_cache_key(inputs, PARAMS, 64, None),
+        refine_cache_key(inputs, PARAMS, 128, None),
+        refine_cache_key(inputs, PARAMS, 64, 8),
+        refine_cache_key(inputs, PARAMS.with_values(w1=11.0), 64, None),
+    }
     assert len(keys) == 4
     st = os.stat(inputs.imagery)
     os.utime(inputs.imagery, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
     assert refine_cache_key(inputs, PARAMS, 64, None) not in keys
     # descriptive preset keys do not matter
-    assert refine_cache_key(inputs, PARAMS.with_values(name="renamed", extra={"source": "x"}), 64,
-                            None) == refine_cache_key(inputs, PARAMS, 64, None)
+    assert refine_cache_key(
+        inputs, PARAMS.with_values(name="renamed", extra={"source": "x"}), 64, None
+    ) == refine_cache_key(inputs, PARAMS, 64, None)
 
 
 @pytest.mark.slow  # a separately started 2-process Dask cluster
@@ -128,9 +170,15 @@ def test_existing_cluster_by_address_gives_the_same_raster(tmp_path):
     from distributed import LocalCluster
 
     _, inputs = make_scene(tmp_path)
-    local = refine_raster(inputs, PARAMS, tmp_path / "local.tif", tile=64, n_workers=1, processes=False)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        remote = refine_raster(inputs, PARAMS, tmp_path / "remote.tif", tile=64, scheduler=cluster.scheduler_address)
+    local = refine_raster(
+        inputs, PARAMS, tmp_path / "local.tif", tile=64, n_workers=1, processes=False
+    )
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        remote = refine_raster(
+            inputs, PARAMS, tmp_path / "remote.tif", tile=64, scheduler=cluster.scheduler_address
+        )
     assert remote.tiles == local.tiles == 16
     with rasterio.open(local.path) as a, rasterio.open(remote.path) as b:
         np.testing.assert_array_equal(a.read(1), b.read(1))

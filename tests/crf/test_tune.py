@@ -48,8 +48,9 @@ def test_evaluate_frames_hand_computed():
     r = evaluate_frames(None, [two, exact], 2)
     assert r["boundary_loss"] == 0.0 and r["miou"] == pytest.approx((32 / 34 + 30 / 32) / 2)
     # unknown predictions count against their true class (as in the pipeline's metrics)
-    u = FrameSample(s.image, np.where(np.arange(32)[None] < 8, 255, s.truth).astype(np.uint8),
-                    s.truth)
+    u = FrameSample(
+        s.image, np.where(np.arange(32)[None] < 8, 255, s.truth).astype(np.uint8), s.truth
+    )
     assert evaluate_frames(None, [u], 2)["miou"] == pytest.approx((8 / 16 + 1.0) / 2)
     with pytest.raises(ValueError, match="no frame samples"):
         evaluate_frames(None, [], 2)
@@ -64,8 +65,9 @@ def test_suggest_frame_refiner_builds_a_valid_refiner_and_round_trips():
         assert space.max_confidence[0] <= r.max_confidence <= space.max_confidence[1]
         assert r.min_confidence <= r.max_confidence and r.params.num_bands == 1
     start = CRFRefiner()
-    values = frame_trial_values(start.params, start.min_confidence, start.max_confidence,
-                                start.boundary_width)
+    values = frame_trial_values(
+        start.params, start.min_confidence, start.max_confidence, start.boundary_width
+    )
     kw = suggest_frame_refiner(optuna.trial.FixedTrial(values))
     assert kw["params"].theta_beta == start.params.theta_beta
     assert kw["min_confidence"] == pytest.approx(start.min_confidence)

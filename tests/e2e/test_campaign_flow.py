@@ -32,7 +32,9 @@ def flow_result(prefect_harness, small_campaign, tmp_path_factory, monkeypatch_m
     monkeypatch_module.setenv("AUTOSEG_HOME", str(home))
     monkeypatch_module.delenv("MLFLOW_TRACKING_URI", raising=False)
     out = tmp_path_factory.mktemp("out")
-    result = campaign_flow(str(small_campaign), str(out), refiner="slic", class_set="cm6", batch_size=4)
+    result = campaign_flow(
+        str(small_campaign), str(out), refiner="slic", class_set="cm6", batch_size=4
+    )
     return result, out, home
 
 
@@ -56,8 +58,16 @@ def test_outputs_for_every_frame(flow_result, small_campaign):
             assert set(np.unique(labels)) <= set(cm6.ids) | {255}
         metrics = json.loads((out / traj.id / "metrics.json").read_text())
         assert metrics["frames"]["done"] == len(traj.frames)
-        assert (out / traj.id / "samples.png").exists() and (out / traj.id / "per_frame_miou.png").exists()
-    for name in ("metrics.json", "run.json", "legend.png", "confusion_projected.png", "confusion_refined.png"):
+        assert (out / traj.id / "samples.png").exists() and (
+            out / traj.id / "per_frame_miou.png"
+        ).exists()
+    for name in (
+        "metrics.json",
+        "run.json",
+        "legend.png",
+        "confusion_projected.png",
+        "confusion_refined.png",
+    ):
         assert (out / name).exists()
     assert result["frames"]["failed"] == 0
 
@@ -84,18 +94,25 @@ def test_mlflow_parent_and_nested_trajectory_runs(flow_result):
     client = MlflowClient(tracking_uri=f"sqlite:///{home / 'mlflow.db'}")
     parent = client.get_run(result["mlflow_run_id"])
     assert parent.info.status == "FINISHED"
-    assert parent.data.metrics["refined_mIoU_cm6"] == pytest.approx(result["refined"]["dataset_miou"])
+    assert parent.data.metrics["refined_mIoU_cm6"] == pytest.approx(
+        result["refined"]["dataset_miou"]
+    )
     assert parent.data.params["run.refiner"] == "slic" and "camera.fx" in parent.data.params
     children = client.search_runs(
-        [parent.info.experiment_id], filter_string=f"tags.mlflow.parentRunId = '{parent.info.run_id}'"
+        [parent.info.experiment_id],
+        filter_string=f"tags.mlflow.parentRunId = '{parent.info.run_id}'",
     )
     assert sorted(c.info.run_name for c in children) == sorted(result["trajectories"])
     for child in children:
-        assert "projected_mIoU_cm6" in child.data.metrics and "refined_mIoU_cm6" in child.data.metrics
+        assert (
+            "projected_mIoU_cm6" in child.data.metrics and "refined_mIoU_cm6" in child.data.metrics
+        )
     artifacts = {a.path for a in client.list_artifacts(parent.info.run_id)}
     assert {"metrics.json", "legend.png", "confusion_refined.png"} <= artifacts
     for tid in result["trajectories"]:  # sample strips per trajectory, not overwriting each other
-        assert {a.path for a in client.list_artifacts(parent.info.run_id, tid)} >= {f"{tid}/samples.png"}
+        assert {a.path for a in client.list_artifacts(parent.info.run_id, tid)} >= {
+            f"{tid}/samples.png"
+        }
 
 
 def test_rerun_reuses_finished_frames(flow_result, small_campaign):
@@ -104,7 +121,9 @@ def test_rerun_reuses_finished_frames(flow_result, small_campaign):
     result, out, _ = flow_result
     record = next((out).glob("*/frames/*.json"))
     before = record.stat().st_mtime_ns
-    again = campaign_flow(str(small_campaign), str(out), refiner="slic", class_set="cm6", track=False)
+    again = campaign_flow(
+        str(small_campaign), str(out), refiner="slic", class_set="cm6", track=False
+    )
     assert record.stat().st_mtime_ns == before
     assert again["refined"]["dataset_miou"] == pytest.approx(result["refined"]["dataset_miou"])
 
@@ -117,15 +136,24 @@ def test_wrong_attitude_convention_cannot_reach_the_floor(small_campaign, tmp_pa
     camera, mount = camera_from_config(camp.config)
     lut = camp.config.labels.lookup_table("cm6")
     scores = {}
-    with FrameLabeler(terrain, camera, mount, campaign_map_frame(camp), landcover_scheme=meta["landcover_scheme"],
-                      settings=LabelSettings(refiner="none"), mesh_spec=mesh_spec_from_config(camp.config)) as lab:
+    with FrameLabeler(
+        terrain,
+        camera,
+        mount,
+        campaign_map_frame(camp),
+        landcover_scheme=meta["landcover_scheme"],
+        settings=LabelSettings(refiner="none"),
+        mesh_spec=mesh_spec_from_config(camp.config),
+    ) as lab:
         for name, conj in (("right", False), ("wrong", True)):
             acc = ConfusionAccumulator(6)
             for traj in camp.trajectories:
                 poses = frame_poses_for(camp, traj, traj.frames, terrain)
                 for frame, pose in zip(traj.frames, poses, strict=True):
                     if conj:
-                        pose = type(pose)(pose.lat, pose.lon, pose.height, pose.q_ned_body * [1, -1, -1, -1])
+                        pose = type(pose)(
+                            pose.lat, pose.lon, pose.height, pose.q_ned_body * [1, -1, -1, -1]
+                        )
                     projected, _ = lab.project(pose)
                     acc.update(projected, lut[read_label_png(frame.label_path)])
             scores[name] = acc.mean_iou()
@@ -133,7 +161,9 @@ def test_wrong_attitude_convention_cannot_reach_the_floor(small_campaign, tmp_pa
     assert scores["wrong"] < PROJECTED_FLOOR - 0.1
 
 
-def test_cli_run_reports_and_survives_a_bad_frame(prefect_harness, tiny_campaign, tmp_path, monkeypatch):
+def test_cli_run_reports_and_survives_a_bad_frame(
+    prefect_harness, tiny_campaign, tmp_path, monkeypatch
+):
     from autoseg.cli import app
 
     monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
@@ -142,15 +172,29 @@ def test_cli_run_reports_and_survives_a_bad_frame(prefect_harness, tiny_campaign
     traj = load_campaign(campaign).trajectories[0]
     traj.frames[1].path.write_bytes(b"this is not a PNG")
     out = tmp_path / "out"
-    res = CliRunner().invoke(app, ["run", str(campaign), "--out", str(out), "--refiner", "felzenszwalb",
-                                   "--class-set", "cm3", "--no-mlflow"])
+    res = CliRunner().invoke(
+        app,
+        [
+            "run",
+            str(campaign),
+            "--out",
+            str(out),
+            "--refiner",
+            "felzenszwalb",
+            "--class-set",
+            "cm3",
+            "--no-mlflow",
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert "1 failed" in res.output and "refined mIoU (cm3)" in res.output
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"]["failed"] == 1 and metrics["frames"]["done"] == len(traj.frames) - 1
     reason = metrics["failures"][traj.id][0]["reason"]
     assert traj.frames[1].stem in reason and str(traj.frames[1].path) in reason
-    assert set(np.unique(read_label_png(out / traj.id / "labels" / f"{traj.frames[0].stem}.png"))) <= {0, 1, 2, 255}
+    assert set(
+        np.unique(read_label_png(out / traj.id / "labels" / f"{traj.frames[0].stem}.png"))
+    ) <= {0, 1, 2, 255}
 
 
 def test_cli_rejects_an_invalid_campaign(tiny_campaign, tmp_path):

@@ -94,8 +94,9 @@ def test_refined_landcover_feeds_the_projection_and_is_cached(
     # a new terrain (its folder gone, e.g. another render window) reuses the cached refinement;
     # this run also refines the frames with the frame CRF (`--refiner crf`) on top
     shutil.rmtree(terrain_dir)
-    third = campaign_flow(str(crf_campaign), str(tmp_path / "out2"), refiner="crf",
-                          class_set="cm6", track=False)
+    third = campaign_flow(
+        str(crf_campaign), str(tmp_path / "out2"), refiner="crf", class_set="cm6", track=False
+    )
     assert third["frames"]["failed"] == 0
     assert third["projected"]["dataset_miou"] == pytest.approx(result["projected"]["dataset_miou"])
     assert third["refined"]["dataset_miou"] > 0.4

@@ -15,9 +15,18 @@ X0, Y0 = 500000.0, 4200000.0
 
 def write(path, data, res, nodata=None):
     data = data if data.ndim == 3 else data[None]
-    with rasterio.open(path, "w", driver="GTiff", width=data.shape[2], height=data.shape[1],
-                       count=data.shape[0], dtype=data.dtype, crs=CRS, nodata=nodata,
-                       transform=Affine(res, 0, X0, 0, -res, Y0)) as dst:
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=data.shape[2],
+        height=data.shape[1],
+        count=data.shape[0],
+        dtype=data.dtype,
+        crs=CRS,
+        nodata=nodata,
+        transform=Affine(res, 0, X0, 0, -res, Y0),
+    ) as dst:
         dst.write(data)
 
 
@@ -27,8 +36,9 @@ def campaign_rasters(tmp_path):
     n = 256
     fields = gaussian_filter(rng.normal(size=(3, n, n)), sigma=(0, 10, 10))
     truth = np.array([0, 1, 5])[np.argmax(fields, axis=0)].astype(np.uint8)  # crf7 ids
-    colors = np.array([[30, 60, 120], [40, 110, 50], [0, 0, 0], [0, 0, 0], [0, 0, 0],
-                       [200, 90, 80]])
+    colors = np.array(
+        [[30, 60, 120], [40, 110, 50], [0, 0, 0], [0, 0, 0], [0, 0, 0], [200, 90, 80]]
+    )
     img = np.clip(colors[truth].transpose(2, 0, 1) + rng.normal(0, 5, (3, n, n)), 0, 255)
     dw = np.array([0, 1, 2, 5, 3, 6, 7], np.uint8)[truth]
     write(tmp_path / "img.tif", img.astype(np.uint8), 1.0)
@@ -42,9 +52,19 @@ def test_tuning_flow_runs_a_real_study(campaign_rasters):
     d = campaign_rasters
     out = d / "tuning"
     summary = crf_tuning_flow(
-        str(d / "dw.tif"), str(d / "img.tif"), str(d / "truth.tif"), bands=(1, 2, 3),
-        band_names=("red", "green", "blue"), out=str(out), n_trials=6, parallel=2,
-        window_size=128, n_windows=3, start_presets=("rgb",), study_name="t1", confidence=0.7,
+        str(d / "dw.tif"),
+        str(d / "img.tif"),
+        str(d / "truth.tif"),
+        bands=(1, 2, 3),
+        band_names=("red", "green", "blue"),
+        out=str(out),
+        n_trials=6,
+        parallel=2,
+        window_size=128,
+        n_windows=3,
+        start_presets=("rgb",),
+        study_name="t1",
+        confidence=0.7,
     )
     # the study is in a real SQLite database with every trial, the first one the paper's preset
     study = optuna.load_study(study_name="t1", storage=f"sqlite:///{out / 'crf-study.db'}")
@@ -76,7 +96,9 @@ def test_tuning_flow_on_postgresql_and_an_existing_dask_cluster(campaign_rasters
     from distributed import LocalCluster
 
     root = Path(__file__).resolve().parents[2]
-    spec = importlib.util.spec_from_file_location("stac_server_pg", root / "scripts" / "stac_server.py")
+    spec = importlib.util.spec_from_file_location(
+        "stac_server_pg", root / "scripts" / "stac_server.py"
+    )
     stac_server = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(stac_server)
     d = campaign_rasters
@@ -84,11 +106,23 @@ def test_tuning_flow_on_postgresql_and_an_existing_dask_cluster(campaign_rasters
     pg.start()
     try:
         storage = pg.dsn.replace("postgresql://", "postgresql+psycopg://")
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster:
             summary = crf_tuning_flow(
-                str(d / "dw.tif"), str(d / "img.tif"), str(d / "truth.tif"), bands=(1, 2, 3),
-                band_names=("red", "green", "blue"), out=str(d / "tuning-pg"), n_trials=4, parallel=2,
-                window_size=128, n_windows=2, study_name="pg", confidence=0.7, storage=storage,
+                str(d / "dw.tif"),
+                str(d / "img.tif"),
+                str(d / "truth.tif"),
+                bands=(1, 2, 3),
+                band_names=("red", "green", "blue"),
+                out=str(d / "tuning-pg"),
+                n_trials=4,
+                parallel=2,
+                window_size=128,
+                n_windows=2,
+                study_name="pg",
+                confidence=0.7,
+                storage=storage,
                 scheduler=cluster.scheduler_address,
             )
         study = optuna.load_study(study_name="pg", storage=storage)

@@ -68,7 +68,8 @@ def test_unary_settings_from_the_preset_refiner_block(tmp_path):
     from autoseg.crf.dense import load_preset, save_preset
 
     p = load_preset("thermal-frame").with_values(
-        extra={"refiner": {"min_confidence": 0.3, "max_confidence": 0.6, "boundary_width": 2.0}})
+        extra={"refiner": {"min_confidence": 0.3, "max_confidence": 0.6, "boundary_width": 2.0}}
+    )
     path = save_preset(p, tmp_path / "tuned.yaml")
     r = CRFRefiner(preset=str(path))
     assert (r.min_confidence, r.max_confidence, r.boundary_width) == (0.3, 0.6, 2.0)

@@ -77,8 +77,12 @@ def test_tiny_sam_masks_come_back_and_vote_runs(tiny_ckpt):
 
 
 def test_registry_builds_sam_and_refines(tiny_ckpt):
-    opts = dict(checkpoint=str(tiny_ckpt), architecture=TINY_SAM.to_dict(),
-                points_per_side=TINY_POINTS_PER_SIDE, device="cpu")
+    opts = dict(
+        checkpoint=str(tiny_ckpt),
+        architecture=TINY_SAM.to_dict(),
+        points_per_side=TINY_POINTS_PER_SIDE,
+        device="cpu",
+    )
     gen = make_generator("sam", **opts)
     assert isinstance(gen, SamGenerator) and gen.name == "sam"
     img = _frame(1)
@@ -118,8 +122,10 @@ def test_points_per_batch_does_not_change_masks(tiny_ckpt):
     a = _gen(tiny_ckpt, points_per_batch=64).generate(img)
     b = _gen(tiny_ckpt, points_per_batch=7).generate(img)
     np.testing.assert_array_equal(a.masks, b.masks)
-    assert _gen(tiny_ckpt, points_per_batch=64).settings_key == _gen(
-        tiny_ckpt, points_per_batch=7).settings_key
+    assert (
+        _gen(tiny_ckpt, points_per_batch=64).settings_key
+        == _gen(tiny_ckpt, points_per_batch=7).settings_key
+    )
 
 
 def test_bad_frame_is_a_clear_error(tiny_ckpt):
@@ -141,8 +147,16 @@ def test_missing_checkpoint_says_where_and_which_sizes(tmp_path):
     with pytest.raises(SamCheckpointError) as e:
         SamGenerator(tmp_path / "nope.pth")
     msg = str(e.value)
-    for needle in ("nope.pth", "does not exist", "vit_h", "vit_l", "vit_b", "358 MB",
-                   CHECKPOINT_ENV, "sam_vit_h_4b8939.pth"):
+    for needle in (
+        "nope.pth",
+        "does not exist",
+        "vit_h",
+        "vit_l",
+        "vit_b",
+        "358 MB",
+        CHECKPOINT_ENV,
+        "sam_vit_h_4b8939.pth",
+    ):
         assert needle in msg
     assert isinstance(e.value, RuntimeError) and isinstance(e.value, ValueError)
 

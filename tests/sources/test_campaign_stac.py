@@ -12,6 +12,7 @@ import shutil
 
 import numpy as np
 import rasterio
+import sources_fixtures  # noqa: E402  (tests/sources/conftest.py, registered under this name)
 
 from autoseg import classes
 from autoseg.campaign import load_campaign
@@ -19,8 +20,6 @@ from autoseg.config import with_source_overrides
 from autoseg.pipeline import FrameLabeler, LabelSettings, camera_from_config, mesh_spec_from_config
 from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain
 from tasks.labeling import frame_poses_for
-
-import sources_fixtures  # noqa: E402  (tests/sources/conftest.py, registered under this name)
 
 # Dynamic World id -> Impact Observatory id (water, trees, grass->rangeland, flooded vegetation,
 # crops, shrub->rangeland, built, bare, snow)
@@ -36,9 +35,15 @@ def _publish_io_lulc(stack, campaign) -> None:
     path = stack.stack.data_dir / "campaign" / "io_lulc_2024.tif"
     sources_fixtures.write_cog(path, io, crs.to_string(), transform, 0)
     href = f"{stack.stack.cog_url}/campaign/io_lulc_2024.tif"
-    item = sources_fixtures.stac_server.cog_item(path, href, "io-lulc-annual-v02", "data", "campaign-io-2024",
-                                                 "2024-01-01T00:00:00Z",
-                                                 start_end=("2024-01-01T00:00:00Z", "2024-12-31T23:59:59Z"))
+    item = sources_fixtures.stac_server.cog_item(
+        path,
+        href,
+        "io-lulc-annual-v02",
+        "data",
+        "campaign-io-2024",
+        "2024-01-01T00:00:00Z",
+        start_end=("2024-01-01T00:00:00Z", "2024-12-31T23:59:59Z"),
+    )
     stack.stack.publish([sources_fixtures.stac_server.collection("io-lulc-annual-v02")], [item])
 
 
@@ -48,21 +53,34 @@ def test_campaign_terrain_and_projection_from_stac(stack, tiny_campaign, tmp_pat
     _publish_io_lulc(stack, campaign)
     camp = load_campaign(campaign)
     local_folder = prepare_terrain(camp, tmp_path / "cache")
-    override = {"landcover": {"provider": "planetary-computer", "collection": "io-lulc-annual-v02",
-                              "url": stack.api_url, "cache_dir": str(tmp_path / "stac-cache"),
-                              "resolution_m": 10.0}}
-    stac_camp = type(camp)(camp.root, with_source_overrides(camp.config, override), camp.trajectories)
+    override = {
+        "landcover": {
+            "provider": "planetary-computer",
+            "collection": "io-lulc-annual-v02",
+            "url": stack.api_url,
+            "cache_dir": str(tmp_path / "stac-cache"),
+            "resolution_m": 10.0,
+        }
+    }
+    stac_camp = type(camp)(
+        camp.root, with_source_overrides(camp.config, override), camp.trajectories
+    )
     stac_folder = prepare_terrain(stac_camp, tmp_path / "cache")
     assert stac_folder != local_folder
     local, local_meta = load_prepared_terrain(local_folder)
     remote, remote_meta = load_prepared_terrain(stac_folder)
-    assert remote_meta["landcover_scheme"] == "io-lulc" and local_meta["landcover_scheme"] == "dynamic-world"
+    assert (
+        remote_meta["landcover_scheme"] == "io-lulc"
+        and local_meta["landcover_scheme"] == "dynamic-world"
+    )
 
     # the same ground in CM-6, wherever both grids have data
     to6_local = classes.lookup_table("dynamic-world", "cm6")
     to6_remote = classes.lookup_table("io-lulc", "cm6")
     t = local.landcover_transform
-    rows, cols = np.mgrid[5 : local.landcover.shape[0] - 5 : 7, 5 : local.landcover.shape[1] - 5 : 7]
+    rows, cols = np.mgrid[
+        5 : local.landcover.shape[0] - 5 : 7, 5 : local.landcover.shape[1] - 5 : 7
+    ]
     e, n = t.c + (cols + 0.5) * t.a, t.f + (rows + 0.5) * t.e
     a = to6_local[local.sample_class(e, n)]
     b = to6_remote[remote.sample_class(e, n)]
@@ -76,8 +94,15 @@ def test_campaign_terrain_and_projection_from_stac(stack, tiny_campaign, tmp_pat
     pose = frame_poses_for(camp, traj, traj.frames[:1], local)[0]
     projected = {}
     for name, terrain, meta in (("local", local, local_meta), ("stac", remote, remote_meta)):
-        with FrameLabeler(terrain, camera, mount, campaign_map_frame(camp), landcover_scheme=meta["landcover_scheme"],
-                          settings=LabelSettings(refiner="none"), mesh_spec=mesh_spec_from_config(camp.config)) as lab:
+        with FrameLabeler(
+            terrain,
+            camera,
+            mount,
+            campaign_map_frame(camp),
+            landcover_scheme=meta["landcover_scheme"],
+            settings=LabelSettings(refiner="none"),
+            mesh_spec=mesh_spec_from_config(camp.config),
+        ) as lab:
             projected[name], _ = lab.project(pose)
     assert (projected["local"] == projected["stac"]).mean() > 0.99
 

@@ -12,8 +12,18 @@ UTM = "EPSG:32616"  # Kentucky
 
 def _write(path, data, crs, transform, nodata=None, descriptions=None):
     count = data.shape[0]
-    with rasterio.open(path, "w", driver="GTiff", width=data.shape[2], height=data.shape[1],
-                       count=count, dtype=data.dtype, crs=crs, transform=transform, nodata=nodata) as ds:
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=data.shape[2],
+        height=data.shape[1],
+        count=count,
+        dtype=data.dtype,
+        crs=crs,
+        transform=transform,
+        nodata=nodata,
+    ) as ds:
         ds.write(data)
         for i, d in enumerate(descriptions or []):
             ds.set_band_description(i + 1, d)
@@ -33,7 +43,9 @@ def test_landcover_in_geographic_crs_is_warped_with_nearest(tmp_path, grid):
     data = np.broadcast_to(((cols // 20) % 5).astype(np.uint8), (300, 300))[None].copy()
     transform = Affine(step, 0, lon0, 0, -step, lat0)
     _write(tmp_path / "lc.tif", data, "EPSG:4326", transform, nodata=0)
-    out = LocalSource(tmp_path / "lc.tif", scheme="dynamic-world").read(LayerRequest("landcover", grid))
+    out = LocalSource(tmp_path / "lc.tif", scheme="dynamic-world").read(
+        LayerRequest("landcover", grid)
+    )
     assert out.data.shape == (1, 100, 100) and out.data.dtype == np.uint8
     assert out.crs == UTM and out.scheme == "dynamic-world" and out.nodata == 255
     # every output pixel is one of the source classes or nodata (never a blend)
@@ -72,10 +84,22 @@ def test_dynamic_world_bands_are_split_into_label_and_probabilities(tmp_path, gr
     probs = np.random.default_rng(1).dirichlet(np.ones(9), size=(120, 120)).transpose(2, 0, 1)
     label = probs.argmax(0)[None].astype(np.float32)
     data = np.concatenate([probs.astype(np.float32), label])
-    names = ["water", "trees", "grass", "flooded_vegetation", "crops", "shrub_and_scrub", "built", "bare",
-             "snow_and_ice", "label"]
+    names = [
+        "water",
+        "trees",
+        "grass",
+        "flooded_vegetation",
+        "crops",
+        "shrub_and_scrub",
+        "built",
+        "bare",
+        "snow_and_ice",
+        "label",
+    ]
     _write(tmp_path / "dw.tif", data, UTM, transform, descriptions=names)
-    out = LocalSource(tmp_path / "dw.tif", scheme="dynamic-world").read(LayerRequest("landcover", grid))
+    out = LocalSource(tmp_path / "dw.tif", scheme="dynamic-world").read(
+        LayerRequest("landcover", grid)
+    )
     assert out.data.shape == (1, 100, 100) and out.probabilities.shape == (9, 100, 100)
     assert out.band_names == tuple(names[:9])
     np.testing.assert_array_equal(out.data[0], probs.argmax(0)[10:110, 10:110])
