@@ -148,6 +148,8 @@ def _print_result(result: dict, out: Path) -> None:
     typer.echo(
         f"metrics:  {out}/metrics.json, {out}/<trajectory>/metrics.json, legend {out}/legend.png"
     )
+    if result.get("report"):
+        typer.echo(f"report:   {result['report']}  (opens from disk)")
     if result.get("mlflow"):
         typer.echo(f"MLflow:   {result['mlflow']}")
 
