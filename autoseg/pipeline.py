@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from autoseg import classes, thermal
-from autoseg.campaign import Frame, FramePose
+from autoseg.campaign import Campaign, Frame, FramePose, Trajectory
 from autoseg.config import CampaignConfig
 from autoseg.geo.camera import CameraModel, CameraMount
 from autoseg.geo.pose import camera_pose
@@ -30,6 +30,7 @@ from autoseg.metrics import confusion_matrix
 from autoseg.outputs import overlay, read_label_png, write_json, write_label_png, write_png_rgb
 from autoseg.refine.registry import LabelRefiner, make_refiner
 from autoseg.render import LabelRenderer
+from autoseg.site import campaign_map_frame
 from autoseg.terrain import MeshSpec, SemanticTerrain, build_mesh
 
 
@@ -64,6 +65,41 @@ def mesh_spec_from_config(config: CampaignConfig) -> MeshSpec:
         n_range=t.n_range,
         n_lateral=t.n_lateral,
         near_spacing_m=t.near_spacing_m,
+    )
+
+
+def frame_poses(
+    campaign: Campaign, trajectory: Trajectory, frames: list[Frame], terrain: SemanticTerrain
+) -> list[FramePose]:
+    """Orthometric poses of ``frames``, the datum resolved as campaign.yaml says.
+
+    For ``above_takeoff`` altitudes the DEM of ``terrain`` is sampled under the first pose.
+    """
+    cfg = campaign.config.poses
+    map_frame = campaign_map_frame(campaign)
+
+    def dem_height(lat: float, lon: float) -> float:
+        e, n = map_frame.to_map(np.array([lat]), np.array([lon]))
+        return float(terrain.sample_height(e, n)[0])
+
+    return trajectory.frame_poses(
+        frames, cfg.altitude, geoid_height_m=cfg.geoid_height_m, dem_height=dem_height
+    )
+
+
+def campaign_labeler(
+    campaign: Campaign, terrain: SemanticTerrain, landcover_scheme: str, settings: LabelSettings
+) -> FrameLabeler:
+    """A :class:`FrameLabeler` for a campaign's camera, mount, UTM frame and terrain window."""
+    camera, mount = camera_from_config(campaign.config)
+    return FrameLabeler(
+        terrain,
+        camera,
+        mount,
+        campaign_map_frame(campaign),
+        landcover_scheme=landcover_scheme,
+        settings=settings,
+        mesh_spec=mesh_spec_from_config(campaign.config),
     )
 
 

@@ -50,16 +50,15 @@ from autoseg.crf.tune import (  # noqa: E402
 from autoseg.metrics import ConfusionAccumulator  # noqa: E402
 from autoseg.outputs import read_label_png  # noqa: E402
 from autoseg.pipeline import (  # noqa: E402
-    FrameLabeler,
     LabelSettings,
     camera_from_config,
-    mesh_spec_from_config,
+    campaign_labeler,
+    frame_poses,
 )
 from autoseg.refine.base import vote  # noqa: E402
 from autoseg.refine.crf import CRFRefiner  # noqa: E402
 from autoseg.refine.registry import make_generator  # noqa: E402
-from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain  # noqa: E402
-from tasks.labeling import frame_poses_for  # noqa: E402
+from autoseg.site import load_prepared_terrain, prepare_terrain  # noqa: E402
 
 
 def project_campaign(campaign: Path, cache: Path, max_frames: int = 0) -> list[tuple]:
@@ -69,20 +68,12 @@ def project_campaign(campaign: Path, cache: Path, max_frames: int = 0) -> list[t
     camera, mount = camera_from_config(camp.config)
     truth_lut = camp.config.labels.lookup_table("cm6")
     out = []
-    with FrameLabeler(
-        terrain,
-        camera,
-        mount,
-        campaign_map_frame(camp),
-        landcover_scheme=meta["landcover_scheme"],
-        settings=LabelSettings(refiner="none", class_set="cm6"),
-        mesh_spec=mesh_spec_from_config(camp.config),
+    with campaign_labeler(
+        camp, terrain, meta["landcover_scheme"], LabelSettings(refiner="none", class_set="cm6")
     ) as labeler:
         for traj in camp.trajectories:
             frames = traj.frames[: max_frames or None]
-            for frame, pose in zip(
-                frames, frame_poses_for(camp, traj, frames, terrain), strict=True
-            ):
+            for frame, pose in zip(frames, frame_poses(camp, traj, frames, terrain), strict=True):
                 image8 = thermal.preprocess(thermal.read_frame(frame.path))
                 projected, _ = labeler.project(pose)
                 truth = truth_lut[read_label_png(frame.label_path)]

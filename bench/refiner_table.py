@@ -23,11 +23,10 @@ from autoseg import classes, thermal
 from autoseg.campaign import load_campaign
 from autoseg.metrics import ConfusionAccumulator, summarize
 from autoseg.outputs import read_label_png
-from autoseg.pipeline import FrameLabeler, LabelSettings, camera_from_config, mesh_spec_from_config
+from autoseg.pipeline import LabelSettings, camera_from_config, campaign_labeler, frame_poses
 from autoseg.refine.base import MaskGenerator, vote
 from autoseg.refine.registry import VoteRefiner, make_refiner
-from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain
-from tasks.labeling import frame_poses_for
+from autoseg.site import load_prepared_terrain, prepare_terrain
 
 SETS = ("cm6", "cm5", "cm3")
 
@@ -65,18 +64,12 @@ def main() -> None:
         for t in camp.trajectories
     }
     times: dict[str, list[float]] = {"project": [], **{r: [] for r in refiners}}
-    with FrameLabeler(
-        terrain,
-        camera,
-        mount,
-        campaign_map_frame(camp),
-        landcover_scheme=meta["landcover_scheme"],
-        settings=LabelSettings(refiner="none", class_set="cm6"),
-        mesh_spec=mesh_spec_from_config(camp.config),
+    with campaign_labeler(
+        camp, terrain, meta["landcover_scheme"], LabelSettings(refiner="none", class_set="cm6")
     ) as labeler:
         for traj in camp.trajectories:
             frames = traj.frames[: args.max_frames or None]
-            poses = frame_poses_for(camp, traj, frames, terrain)
+            poses = frame_poses(camp, traj, frames, terrain)
             for frame, pose in zip(frames, poses, strict=True):
                 image8 = thermal.preprocess(thermal.read_frame(frame.path))
                 t0 = time.perf_counter()

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
 from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 
@@ -13,26 +12,11 @@ from autoseg.layout import OutputLayout
 from autoseg.pipeline import (
     FrameLabeler,
     LabelSettings,
-    camera_from_config,
+    campaign_labeler,
+    frame_poses,
     label_frames,
-    mesh_spec_from_config,
 )
-from autoseg.site import campaign_map_frame
 from tasks import runtime
-
-
-def frame_poses_for(camp, trajectory, frames, terrain):
-    """Orthometric frame poses of ``frames`` (datum handled as campaign.yaml says)."""
-    cfg = camp.config.poses
-    map_frame = campaign_map_frame(camp)
-
-    def dem_height(lat: float, lon: float) -> float:
-        e, n = map_frame.to_map(np.array([lat]), np.array([lon]))
-        return float(terrain.sample_height(e, n)[0])
-
-    return trajectory.frame_poses(
-        frames, cfg.altitude, geoid_height_m=cfg.geoid_height_m, dem_height=dem_height
-    )
 
 
 @task(name="label-frames", cache_policy=NO_CACHE, retries=0)
@@ -60,19 +44,10 @@ def label_batch_task(
     key = f"{campaign_dir}|{terrain_dir}|{fingerprint}"
 
     def build() -> FrameLabeler:
-        camera, mount = camera_from_config(camp.config)
-        return FrameLabeler(
-            terrain,
-            camera,
-            mount,
-            campaign_map_frame(camp),
-            landcover_scheme=meta["landcover_scheme"],
-            settings=label_settings,
-            mesh_spec=mesh_spec_from_config(camp.config),
-        )
+        return campaign_labeler(camp, terrain, meta["landcover_scheme"], label_settings)
 
     labeler = runtime.LABELERS.get(key, build)
-    poses = frame_poses_for(camp, trajectory, frames, terrain)
+    poses = frame_poses(camp, trajectory, frames, terrain)
     truth_lut = (
         camp.config.labels.lookup_table(label_settings.class_set) if camp.config.labels else None
     )

@@ -9,15 +9,14 @@ from autoseg.campaign import load_campaign
 from autoseg.layout import OutputLayout
 from autoseg.outputs import read_label_png
 from autoseg.pipeline import (
-    FrameLabeler,
     LabelerCache,
     LabelSettings,
     camera_from_config,
+    campaign_labeler,
+    frame_poses,
     label_frames,
-    mesh_spec_from_config,
 )
-from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain
-from tasks.labeling import frame_poses_for
+from autoseg.site import load_prepared_terrain, prepare_terrain
 
 
 @pytest.fixture(scope="module")
@@ -28,17 +27,14 @@ def setup(tiny_campaign, tmp_path_factory):
     terrain, meta = load_prepared_terrain(prepare_terrain(camp, tmp_path_factory.mktemp("cache")))
     camera, mount = camera_from_config(camp.config)
     traj = camp.trajectories[0]
-    poses = frame_poses_for(camp, traj, traj.frames, terrain)
+    poses = frame_poses(camp, traj, traj.frames, terrain)
 
     def make(refiner="slic", class_set="cm6"):
-        return FrameLabeler(
+        return campaign_labeler(
+            camp,
             terrain,
-            camera,
-            mount,
-            campaign_map_frame(camp),
-            landcover_scheme=meta["landcover_scheme"],
-            settings=LabelSettings(refiner=refiner, class_set=class_set),
-            mesh_spec=mesh_spec_from_config(camp.config),
+            meta["landcover_scheme"],
+            LabelSettings(refiner=refiner, class_set=class_set),
         )
 
     return camp, traj, poses, make

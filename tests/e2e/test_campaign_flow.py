@@ -13,9 +13,8 @@ from autoseg import classes
 from autoseg.campaign import load_campaign
 from autoseg.metrics import ConfusionAccumulator
 from autoseg.outputs import read_label_png
-from autoseg.pipeline import FrameLabeler, LabelSettings, camera_from_config, mesh_spec_from_config
-from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain
-from tasks.labeling import frame_poses_for
+from autoseg.pipeline import LabelSettings, camera_from_config, campaign_labeler, frame_poses
+from autoseg.site import load_prepared_terrain, prepare_terrain
 
 pytestmark = pytest.mark.slow
 
@@ -136,19 +135,13 @@ def test_wrong_attitude_convention_cannot_reach_the_floor(small_campaign, tmp_pa
     camera, mount = camera_from_config(camp.config)
     lut = camp.config.labels.lookup_table("cm6")
     scores = {}
-    with FrameLabeler(
-        terrain,
-        camera,
-        mount,
-        campaign_map_frame(camp),
-        landcover_scheme=meta["landcover_scheme"],
-        settings=LabelSettings(refiner="none"),
-        mesh_spec=mesh_spec_from_config(camp.config),
+    with campaign_labeler(
+        camp, terrain, meta["landcover_scheme"], LabelSettings(refiner="none")
     ) as lab:
         for name, conj in (("right", False), ("wrong", True)):
             acc = ConfusionAccumulator(6)
             for traj in camp.trajectories:
-                poses = frame_poses_for(camp, traj, traj.frames, terrain)
+                poses = frame_poses(camp, traj, traj.frames, terrain)
                 for frame, pose in zip(traj.frames, poses, strict=True):
                     if conj:
                         pose = type(pose)(

@@ -17,9 +17,8 @@ import sources_fixtures  # noqa: E402  (tests/sources/conftest.py, registered un
 from autoseg import classes
 from autoseg.campaign import load_campaign
 from autoseg.config import with_source_overrides
-from autoseg.pipeline import FrameLabeler, LabelSettings, camera_from_config, mesh_spec_from_config
-from autoseg.site import campaign_map_frame, load_prepared_terrain, prepare_terrain
-from tasks.labeling import frame_poses_for
+from autoseg.pipeline import LabelSettings, campaign_labeler, frame_poses
+from autoseg.site import load_prepared_terrain, prepare_terrain
 
 # Dynamic World id -> Impact Observatory id (water, trees, grass->rangeland, flooded vegetation,
 # crops, shrub->rangeland, built, bare, snow)
@@ -89,19 +88,12 @@ def test_campaign_terrain_and_projection_from_stac(stack, tiny_campaign, tmp_pat
     assert (a[both] == b[both]).mean() > 0.99
 
     # and the same projected labels in a frame
-    camera, mount = camera_from_config(camp.config)
     traj = camp.trajectories[0]
-    pose = frame_poses_for(camp, traj, traj.frames[:1], local)[0]
+    pose = frame_poses(camp, traj, traj.frames[:1], local)[0]
     projected = {}
     for name, terrain, meta in (("local", local, local_meta), ("stac", remote, remote_meta)):
-        with FrameLabeler(
-            terrain,
-            camera,
-            mount,
-            campaign_map_frame(camp),
-            landcover_scheme=meta["landcover_scheme"],
-            settings=LabelSettings(refiner="none"),
-            mesh_spec=mesh_spec_from_config(camp.config),
+        with campaign_labeler(
+            camp, terrain, meta["landcover_scheme"], LabelSettings(refiner="none")
         ) as lab:
             projected[name], _ = lab.project(pose)
     assert (projected["local"] == projected["stac"]).mean() > 0.99
