@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import rasterio
-from rasterio.enums import Resampling
+from rasterio.enums import ColorInterp, Resampling
 from rasterio.errors import RasterioIOError
 from rasterio.vrt import WarpedVRT
 
@@ -49,6 +49,9 @@ def reproject_to_grid(
     bands = bands or list(range(1, dataset.count + 1))
     resampling = resampling if resampling is not None else RESAMPLING[kind]
     src_nodata = dataset.nodata
+    # without nodata, coverage comes from an alpha band: the file's own if it has one (a 4-band
+    # uint8 GeoTIFF written as RGBA), else one the warper adds
+    has_alpha = ColorInterp.alpha in dataset.colorinterp
     with WarpedVRT(
         dataset,
         crs=grid.crs,
@@ -58,11 +61,11 @@ def reproject_to_grid(
         resampling=resampling,
         src_nodata=src_nodata,
         nodata=src_nodata,
-        add_alpha=src_nodata is None,
+        add_alpha=src_nodata is None and not has_alpha,
     ) as vrt:
         data = vrt.read(bands)
-        if src_nodata is None:
-            valid = vrt.read(vrt.count) > 0  # the alpha band
+        if src_nodata is None and not has_alpha:
+            valid = vrt.read(vrt.count) > 0  # the alpha band the warper added
         else:
             valid = vrt.read_masks(1) > 0
     if kind == "landcover":

@@ -376,9 +376,15 @@ class PlanetaryComputerSource:
         rows, cols = grid.shape
         gbox = GeoBox((rows, cols), grid.transform, grid.crs)
         src_nodata = self._src_nodata(items)
+        # a multi-band asset (NAIP's `image`: R, G, B, NIR) is addressed band by band in odc-stac,
+        # which then takes each band's nodata from the item's raster:bands
+        n_bands = len(items[0].assets[self.asset].extra_fields.get("raster:bands") or [None])
+        names = (
+            [self.asset] if n_bands == 1 else [f"{self.asset}.{i}" for i in range(1, n_bands + 1)]
+        )
         cfg = (
             {self.collection: {"assets": {self.asset: {"nodata": src_nodata}}}}
-            if src_nodata is not None
+            if src_nodata is not None and n_bands == 1
             else {}
         )
         odc.stac.configure_rio(
@@ -389,7 +395,7 @@ class PlanetaryComputerSource:
         )
         ds = odc.stac.load(
             items,
-            bands=[self.asset],
+            bands=names,
             geobox=gbox,
             groupby=lambda *_: "mosaic",
             resampling=request.options.get("resampling", RESAMPLING[request.kind]),

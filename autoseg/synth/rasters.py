@@ -59,6 +59,7 @@ def write_geotiff(
             transform=transform, nodata=nodata, tiled=True, blockxsize=256, blockysize=256,
             compress="deflate", zlevel=1, predictor=predictor,
             interleave="band" if data.shape[0] > 1 else "pixel",
+            photometric="MINISBLACK",  # 4-band uint8 would default to RGBA: NIR is no alpha
         ) as dst:  # fmt: skip
             dst.write(data)
             for i, name in enumerate(descriptions, start=1):

@@ -102,3 +102,50 @@ def test_campaign_terrain_and_projection_from_stac(stack, tiny_campaign, tmp_pat
     stack.proxy.reset()
     assert prepare_terrain(stac_camp, tmp_path / "cache") == stac_folder
     assert stack.proxy.requests() == []
+
+
+def test_naip_imagery_from_stac_matches_the_local_file(stack, tiny_campaign, tmp_path):
+    """4-band RGB-NIR imagery (collection `naip`, asset `image`) read onto a UTM grid, bilinear."""
+    from autoseg.sources.base import GridSpec, LayerRequest
+    from autoseg.sources.local import LocalSource
+    from autoseg.sources.registry import open_source
+
+    src = tiny_campaign / "rasters" / "naip_1m.tif"
+    with rasterio.open(src) as ds:
+        data, profile, bounds = ds.read(), ds.profile, ds.bounds
+    path = stack.stack.data_dir / "campaign" / "naip_2024.tif"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    profile.update(driver="COG", blocksize=256, compress="deflate")
+    profile.pop("blockxsize", None), profile.pop("blockysize", None), profile.pop("tiled", None)
+    with rasterio.open(path, "w", **profile) as dst:
+        dst.write(data)
+    href = f"{stack.stack.cog_url}/campaign/naip_2024.tif"
+    item = sources_fixtures.stac_server.cog_item(
+        path,
+        href,
+        "naip",
+        "image",
+        "campaign-naip-2024",
+        "2024-05-01T00:00:00Z",
+        properties={"gsd": 1.0},
+    )
+    stack.stack.publish([sources_fixtures.stac_server.collection("naip")], [item])
+
+    # a 300 m x 200 m window inside the imagery, on a grid offset by half a pixel from the source
+    x0, y0 = bounds.left + 200.5, bounds.bottom + 150.5
+    grid = GridSpec(str(profile["crs"]), (x0, y0, x0 + 300, y0 + 200), 1.0)
+    request = LayerRequest("imagery", grid)
+    remote = open_source(
+        "planetary-computer",
+        collection="naip",
+        url=stack.api_url,
+        cache_dir=str(tmp_path / "c"),
+        dates=("2024-01-01", "2024-12-31"),
+    ).read(request)
+    local = LocalSource(src).read(request)
+    assert remote.data.shape == local.data.shape == (4, 200, 300)
+    # NAIP's nodata is 0 (Planetary Computer's convention): dark NIR pixels of water read as NaN
+    valid = np.isfinite(remote.data)
+    assert valid.mean() > 0.95 and (local.data[~valid] < 8).all()
+    diff = np.abs(remote.data[valid].astype(np.float64) - local.data[valid].astype(np.float64))
+    assert diff.mean() < 1.0 and np.percentile(diff, 99) < 4.0  # 8-bit digital numbers
