@@ -155,6 +155,39 @@ def test_outputs_metrics_and_artifacts(stack, ui_run):
     assert (out / "report.html").as_uri() in kinds["autoseg-report"]["data"]
 
 
+def test_ui_run_produces_what_the_cli_produces(ui_run, tmp_path, monkeypatch):
+    """The same campaign and parameters through `autoseg run`: identical labels and metrics."""
+    from typer.testing import CliRunner
+
+    from autoseg.cli import app
+
+    _, out, campaign = ui_run
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    monkeypatch.delenv("PREFECT_API_URL", raising=False)
+    cli_out = tmp_path / "cli"
+    res = CliRunner().invoke(
+        app, ["run", str(campaign), "--out", str(cli_out), "--refiner", "none", "--no-mlflow"]
+    )
+    assert res.exit_code == 0, res.output
+    ui_files = sorted(
+        p.relative_to(out)
+        for p in out.rglob("*.png")
+        if "labels" in p.parts or "projected" in p.parts
+    )
+    assert ui_files and ui_files == sorted(
+        p.relative_to(cli_out)
+        for p in cli_out.rglob("*.png")
+        if "labels" in p.parts or "projected" in p.parts
+    )
+    for rel in ui_files:
+        assert (out / rel).read_bytes() == (cli_out / rel).read_bytes(), rel
+    ui_metrics = json.loads((out / "metrics.json").read_text())
+    cli_metrics = json.loads((cli_out / "metrics.json").read_text())
+    for kind in ("projected", "refined"):
+        assert ui_metrics[kind]["dataset_miou"] == pytest.approx(cli_metrics[kind]["dataset_miou"])
+
+
 def test_review_in_the_browser(stack, ui_run, capsys):
     from playwright.sync_api import sync_playwright
 
