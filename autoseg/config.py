@@ -207,7 +207,10 @@ class RefinementConfig(_Strict):
     Attributes:
         method: ``none`` (default) or ``crf``.
         imagery: conditioning imagery (a local GeoTIFF/COG, relative to the campaign) overriding
-            ``sources.imagery``; one of the two is required for ``crf``.
+            ``sources.imagery``; one of the two is required for ``crf``. A ``sources.imagery``
+            from a service (``planetary-computer``: ``naip``) is acquired over the flights'
+            footprint grown by ``imagery_margin_m`` and cached as a GeoTIFF.
+        imagery_margin_m: margin around the flights' footprint for service imagery, metres.
         preset: CRF preset name (``rgbnir``, ``rgb``, ``rgb-wce``) or path of a preset ``.yaml``
             (as written by ``flows/crf_tuning.py``); default ``rgbnir`` for 4 bands, ``rgb`` for 3.
         bands: 1-based imagery band indexes, in the preset's band order (NAIP: R, G, B, NIR).
@@ -222,6 +225,7 @@ class RefinementConfig(_Strict):
 
     method: Literal["none", "crf"] = "none"
     imagery: str | None = None
+    imagery_margin_m: float = Field(default=1000.0, gt=0)
     preset: str | None = None
     bands: tuple[int, ...] = (1, 2, 3, 4)
     confidence: float = Field(default=0.8, gt=0.0, lt=1.0)

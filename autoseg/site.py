@@ -229,14 +229,46 @@ class RefinementPlan:
     tile: int
     halo: int | None
     scheduler: str | None
+    imagery_service: tuple[RasterSource, LayerRequest] | None = None
 
     @property
     def key(self) -> str:
         """Key of the refinement (inputs' identity, parameters, tiling)."""
-        return refine_cache_key(self.inputs, self.params, self.tile, self.halo)
+        key = refine_cache_key(self.inputs, self.params, self.tile, self.halo)
+        return key if self.imagery_service is None else f"{key}:{self.imagery_key}"
+
+    @property
+    def imagery_key(self) -> str | None:
+        """Cache key of the service imagery (``None`` for a local file)."""
+        if self.imagery_service is None:
+            return None
+        source, request = self.imagery_service
+        return source.cache_key(request)[:32].replace("/", "_")
 
 
-def refinement_plan(campaign: Campaign) -> RefinementPlan | None:
+def imagery_request(campaign: Campaign, site: SiteFrame) -> tuple[RasterSource, LayerRequest]:
+    """The service imagery the CRF conditions on: the flights' footprint + margin, on UTM."""
+    cfg = campaign.config.sources.imagery
+    assert cfg is not None
+    source = open_layer(campaign, "imagery", cfg)
+    frame = site.map_frame
+    lat = np.concatenate([t.poses.lat for t in campaign.trajectories])
+    lon = np.concatenate([t.poses.lon for t in campaign.trajectories])
+    e, n = frame.to_map(lat, lon)
+    margin = campaign.config.refinement.imagery_margin_m
+    res = cfg.resolution_m or DEFAULT_RESOLUTION_M["imagery"]
+    bounds = (
+        math.floor((e.min() - margin) / res) * res,
+        math.floor((n.min() - margin) / res) * res,
+        math.ceil((e.max() + margin) / res) * res,
+        math.ceil((n.max() + margin) / res) * res,
+    )
+    grid = GridSpec(site.crs, bounds, float(res))
+    request = LayerRequest("imagery", grid, date_window=default_date_window(site.first_time))
+    return source, request
+
+
+def refinement_plan(campaign: Campaign, site: SiteFrame | None = None) -> RefinementPlan | None:
     """The land cover refinement ``campaign.yaml`` asks for, validated; ``None`` for ``none``.
 
     Raises:
@@ -256,13 +288,15 @@ def refinement_plan(campaign: Campaign) -> RefinementPlan | None:
                 "refinement: crf needs imagery: give `refinement.imagery: <GeoTIFF path>` or "
                 "`sources.imagery: {provider: local, path: ...}` (1-3 m RGB or RGB-NIR, e.g. NAIP)"
             )
-        if src.provider != "local" or not src.path:
-            raise CampaignError(
-                f"refinement: crf reads a local imagery GeoTIFF, but sources.imagery uses provider "
-                f"{src.provider!r}; give `refinement.imagery: <path>` (a local or /vsicurl/ COG)"
-            )
-        imagery = campaign.resolve(src.path)
-    if "://" not in imagery and not imagery.startswith("/vsi") and not Path(imagery).exists():
+        if src.provider != "local":
+            imagery = None  # acquired from the service when the terrain is prepared
+        else:
+            assert src.path is not None
+            imagery = campaign.resolve(src.path)
+    service = None
+    if imagery is None:
+        service = imagery_request(campaign, site or area_of_interest(campaign))
+    elif "://" not in imagery and not imagery.startswith("/vsi") and not Path(imagery).exists():
         raise CampaignError(
             f"refinement imagery {imagery} does not exist; fix the path in "
             "campaign.yaml (paths are relative to the campaign folder)"
@@ -299,7 +333,7 @@ def refinement_plan(campaign: Campaign) -> RefinementPlan | None:
         confidence=cfg.confidence,
         image_scale=cfg.image_scale,
     )
-    return RefinementPlan(inputs, params, preset, cfg.tile, cfg.halo, cfg.scheduler)
+    return RefinementPlan(inputs, params, preset, cfg.tile, cfg.halo, cfg.scheduler, service)
 
 
 def terrain_key(campaign: Campaign, site: SiteFrame) -> str:
@@ -318,7 +352,7 @@ def terrain_key(campaign: Campaign, site: SiteFrame) -> str:
             kind=kind, grid=grid, date_window=default_date_window(site.first_time)
         )
         parts.append(f"{kind}:{source.cache_key(request)}:{grid}:{cfg.scheme}")
-    plan = refinement_plan(campaign)
+    plan = refinement_plan(campaign, site)
     if plan is not None:
         parts.append(f"refinement:crf:{plan.key}")
     return hashlib.sha256("|".join(parts).encode()).hexdigest()[:20]
@@ -359,6 +393,8 @@ def refine_detail(
         if base_landcover is None:
             raise ValueError("land cover from a service: pass the prepared base_landcover file")
         inputs = dataclasses.replace(inputs, landcover=str(base_landcover))
+    if plan.imagery_service is not None:
+        inputs = dataclasses.replace(inputs, imagery=str(acquire_imagery(plan, cache_dir)))
     path, result = refine_raster_cached(
         inputs,
         plan.params,
@@ -398,6 +434,45 @@ def refine_detail(
     return detail, meta
 
 
+def acquire_imagery(plan: RefinementPlan, cache_dir):
+    """Read the plan's service imagery once into ``cache_dir/imagery/<key>.tif`` (float32 bands).
+
+    Pixels the service has no data for are written as 0 (the CRF needs finite features).
+    """
+    import os
+    import tempfile
+    from pathlib import Path
+
+    assert plan.imagery_service is not None
+    source, request = plan.imagery_service
+    path = Path(cache_dir) / "imagery" / f"{plan.imagery_key}.tif"
+    if path.exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raster = source.read(request)
+    data = np.nan_to_num(np.asarray(raster.data, dtype=np.float32), nan=0.0)
+    if not data.any():
+        raise CampaignError(
+            f"imagery from {source.name} holds no valid pixel over the flights (grid "
+            f"{request.grid.bounds}, {request.grid.crs}); check the collection and dates"
+        )
+    fd, tmp = tempfile.mkstemp(suffix=".tif", dir=path.parent)
+    os.close(fd)
+    try:
+        rows, cols = raster.shape
+        with rasterio.open(
+            tmp, "w", driver="GTiff", width=cols, height=rows, count=data.shape[0],
+            dtype="float32", crs=request.grid.crs, transform=request.grid.transform, tiled=True,
+            blockxsize=256, blockysize=256, compress="deflate", photometric="MINISBLACK",
+        ) as dst:  # fmt: skip
+            dst.write(data)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
 def detail_bounds(raster: GeoRaster) -> tuple[float, float, float, float]:
     """``(xmin, ymin, xmax, ymax)`` of a north-up raster."""
     t = raster.transform
@@ -417,7 +492,7 @@ def prepare_terrain(campaign: Campaign, cache_dir, *, site: SiteFrame | None = N
     from pathlib import Path
 
     site = site or area_of_interest(campaign)
-    plan = refinement_plan(campaign)
+    plan = refinement_plan(campaign, site)
     folder = Path(cache_dir) / "terrain" / terrain_key(campaign, site)
     files = TERRAIN_FILES + (("detail.tif",) if plan is not None else ())
     if all((folder / f).exists() for f in files):

@@ -104,13 +104,8 @@ def test_campaign_terrain_and_projection_from_stac(stack, tiny_campaign, tmp_pat
     assert stack.proxy.requests() == []
 
 
-def test_naip_imagery_from_stac_matches_the_local_file(stack, tiny_campaign, tmp_path):
-    """4-band RGB-NIR imagery (collection `naip`, asset `image`) read onto a UTM grid, bilinear."""
-    from autoseg.sources.base import GridSpec, LayerRequest
-    from autoseg.sources.local import LocalSource
-    from autoseg.sources.registry import open_source
-
-    src = tiny_campaign / "rasters" / "naip_1m.tif"
+def _publish_naip(stack, src):
+    """Publish a campaign's NAIP-like imagery as a `naip` item (asset `image`); its profile, bounds."""
     with rasterio.open(src) as ds:
         data, profile, bounds = ds.read(), ds.profile, ds.bounds
     path = stack.stack.data_dir / "campaign" / "naip_2024.tif"
@@ -130,6 +125,17 @@ def test_naip_imagery_from_stac_matches_the_local_file(stack, tiny_campaign, tmp
         properties={"gsd": 1.0},
     )
     stack.stack.publish([sources_fixtures.stac_server.collection("naip")], [item])
+    return profile, bounds
+
+
+def test_naip_imagery_from_stac_matches_the_local_file(stack, tiny_campaign, tmp_path):
+    """4-band RGB-NIR imagery (collection `naip`, asset `image`) read onto a UTM grid, bilinear."""
+    from autoseg.sources.base import GridSpec, LayerRequest
+    from autoseg.sources.local import LocalSource
+    from autoseg.sources.registry import open_source
+
+    src = tiny_campaign / "rasters" / "naip_1m.tif"
+    profile, bounds = _publish_naip(stack, src)
 
     # a 300 m x 200 m window inside the imagery, on a grid offset by half a pixel from the source
     x0, y0 = bounds.left + 200.5, bounds.bottom + 150.5
@@ -149,3 +155,49 @@ def test_naip_imagery_from_stac_matches_the_local_file(stack, tiny_campaign, tmp
     assert valid.mean() > 0.95 and (local.data[~valid] < 8).all()
     diff = np.abs(remote.data[valid].astype(np.float64) - local.data[valid].astype(np.float64))
     assert diff.mean() < 1.0 and np.percentile(diff, 99) < 4.0  # 8-bit digital numbers
+
+
+def test_land_cover_crf_conditioned_on_naip_from_stac(stack, tiny_campaign, tmp_path):
+    """`refinement: {method: crf}` with `sources.imagery` from the STAC API: acquired, cached, used."""
+    import json
+
+    campaign = tmp_path / "campaign"
+    shutil.copytree(tiny_campaign, campaign)
+    _publish_naip(stack, campaign / "rasters" / "naip_1m.tif")
+    text = (campaign / "campaign.yaml").read_text()
+    text = text.replace(
+        "labels:\n",
+        "refinement: {method: crf, preset: rgbnir, imagery_margin_m: 300}\nlabels:\n",
+        1,
+    )
+    (campaign / "campaign.yaml").write_text(text)
+    camp = load_campaign(campaign)
+    override = {
+        "imagery": {
+            "provider": "planetary-computer",
+            "collection": "naip",
+            "url": stack.api_url,
+            "cache_dir": str(tmp_path / "stac-cache"),
+            "dates": ["2024-01-01", "2024-12-31"],
+        }
+    }
+    camp = type(camp)(camp.root, with_source_overrides(camp.config, override), camp.trajectories)
+    folder = prepare_terrain(camp, tmp_path / "cache")
+    meta = json.loads((folder / "terrain.json").read_text())
+    imagery = meta["detail"]["imagery"]
+    assert (
+        imagery.startswith(str(tmp_path / "cache" / "imagery"))
+        and meta["detail"]["coverage"] > 0.05
+    )
+    with rasterio.open(imagery) as ds:
+        assert ds.count == 4 and ds.res == (1.0, 1.0)
+    terrain, tmeta = load_prepared_terrain(folder)
+    assert tmeta["landcover_scheme"] == "crf7" and terrain.has_detail
+    # reruns reuse the acquired imagery and the refined raster: no request reaches the API
+    stack.proxy.reset()
+    import shutil as _sh
+
+    _sh.rmtree(folder)
+    assert prepare_terrain(camp, tmp_path / "cache") == folder
+    assert json.loads((folder / "terrain.json").read_text())["detail"]["reused"] is True
+    assert stack.proxy.requests() == []
