@@ -19,7 +19,6 @@ from datetime import date
 from pathlib import Path
 
 import numpy as np
-import rasterio
 from rasterio.transform import from_origin
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,22 +33,7 @@ from autoseg.sources.stac import PlanetaryComputerSource  # noqa: E402
 
 
 def cog(path: Path, arr, crs, tr, nodata):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with rasterio.open(
-        path,
-        "w",
-        driver="COG",
-        width=arr.shape[1],
-        height=arr.shape[0],
-        count=1,
-        dtype=arr.dtype,
-        crs=crs,
-        transform=tr,
-        nodata=nodata,
-        blocksize=512,
-        compress="deflate",
-    ) as ds:
-        ds.write(arr, 1)
+    ss.write_cog(path, arr, crs, tr, nodata, blocksize=512)
 
 
 def rss_mb() -> float:

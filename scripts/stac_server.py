@@ -661,6 +661,25 @@ class StacStack:
 
 
 # --------------------------------------------------------------------------------------------
+# COGs for the stack to serve
+
+
+def write_cog(path: Path, arr, crs: str, transform, nodata, blocksize: int = 256) -> Path:
+    """Write a single-band array as a deflated Cloud-Optimized GeoTIFF (parents created)."""
+    import rasterio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with rasterio.open(
+        path, "w", driver="COG", width=arr.shape[1], height=arr.shape[0], count=1,
+        dtype=arr.dtype, crs=crs, transform=transform, nodata=nodata, blocksize=blocksize,
+        compress="deflate",
+    ) as ds:  # fmt: skip
+        ds.write(arr, 1)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
 # STAC metadata for a COG, shaped as Planetary Computer shapes it
 
 

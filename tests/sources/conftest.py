@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rasterio
 from pyproj import Transformer
 from rasterio.transform import from_origin
 
@@ -40,23 +39,7 @@ LULC = "io-lulc-annual-v02"
 DEM = "3dep-seamless"
 
 
-def write_cog(path: Path, arr: np.ndarray, crs: str, transform, nodata) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with rasterio.open(
-        path,
-        "w",
-        driver="COG",
-        width=arr.shape[1],
-        height=arr.shape[0],
-        count=1,
-        dtype=arr.dtype,
-        crs=crs,
-        transform=transform,
-        nodata=nodata,
-        blocksize=256,
-        compress="deflate",
-    ) as ds:
-        ds.write(arr, 1)
+write_cog = stac_server.write_cog
 
 
 def dem_truth(lon: np.ndarray, lat: np.ndarray) -> np.ndarray:
