@@ -27,6 +27,7 @@ from autoseg.outputs import write_json
 from autoseg.pipeline import LabelSettings
 from flows.trajectory import trajectory_flow
 from tasks import runtime, tracking
+from tasks.report import report_task
 from tasks.reporting import metric_names, report_campaign_task
 from tasks.terrain import prepare_terrain_task
 
@@ -217,7 +218,5 @@ def campaign_flow(
         key="autoseg-miou",
         description=f"autoseg mIoU for {camp.config.name}",
     )
-    from tasks.report import report_task  # OUT/report.html, its MLflow copy and Prefect link
-
-    result["report"] = report_task(str(out_dir), parent)
+    result["report"] = report_task(str(out_dir), parent)  # OUT/report.html, MLflow, Prefect link
     return result

@@ -130,7 +130,7 @@ def report_trajectory_task(
 def report_campaign_task(
     out_dir: str, class_set: str, refiner: str, trajectories: list[dict]
 ) -> dict:
-    """Write OUT/metrics.json (dataset and trajectory-averaged mIoU) and the confusion plots."""
+    """The campaign's metrics (dataset and trajectory-averaged mIoU), legend and confusion plots."""
     from autoseg.outputs import write_legend
 
     scheme = classes.scheme(class_set)
@@ -156,5 +156,4 @@ def report_campaign_task(
                 path=layout.confusion_plot(kind),
                 title=f"{kind} labels ({class_set})",
             )
-    write_json(layout.metrics, result)
-    return result
+    return result  # the flow writes OUT/metrics.json once it has added run-level fields
