@@ -148,24 +148,27 @@ CASES = {
 }
 
 
+def pose_under_test(lat, lon, h, ypr_deg, mount_ypr_deg):
+    """The autoseg camera pose for a vehicle yaw/pitch/roll and a mount given as camera yaw/pitch/roll.
+
+    The mount quaternion is built with scipy (camera axes: z forward = body x) so that only the
+    composition inside ``camera_pose`` is under test.
+    """
+    r_mount = Rotation.from_euler("ZYX", mount_ypr_deg, degrees=True).as_matrix() @ np.array(
+        [[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float
+    )
+    qx, qy, qz, qw = Rotation.from_matrix(r_mount).as_quat()
+    q = quat_from_euler_zyx(*np.radians(ypr_deg))
+    return camera_pose(lat, lon, h, q, CameraMount((qw, qx, qy, qz)), MapFrame(CRS))
+
+
 @pytest.mark.parametrize("name", list(CASES))
 def test_projection_matches_analytic_reference(renderers, name):
     lat, lon, h, ypr, mypr, a, b, c, distorted = CASES[name]
     camera = DISTORTED if distorted else PINHOLE
     ref, beyond, (e0, n0) = reference(camera, lat, lon, h, ypr, mypr, a, b, c)
     terrain = make_terrain(e0, n0, a, b, c)
-    r_mount = Rotation.from_euler("ZYX", mypr, degrees=True).as_matrix() @ np.array(
-        [[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float
-    )
-    qx, qy, qz, qw = Rotation.from_matrix(r_mount).as_quat()
-    pose = camera_pose(
-        lat,
-        lon,
-        h,
-        quat_from_euler_zyx(*np.radians(ypr)),
-        CameraMount((qw, qx, qy, qz)),
-        MapFrame(CRS),
-    )
+    pose = pose_under_test(lat, lon, h, ypr, mypr)
     mesh = build_mesh(terrain, pose, camera, SPEC)
     out = renderers[distorted].render(mesh, pose)
     assert out.labels.shape == (camera.height, camera.width)
@@ -227,18 +230,7 @@ def test_mesh_covers_everything_visible(renderers, ypr, mount):
     lat, lon, h = 40.0, -114.1, 300.0
     ref, _, (e0, n0) = reference(DISTORTED, lat, lon, h, ypr, mount, 0.0, 0.0, 0.0)
     terrain = make_terrain(e0, n0, 0.0, 0.0, 0.0)
-    r_mount = Rotation.from_euler("ZYX", mount, degrees=True).as_matrix() @ np.array(
-        [[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float
-    )
-    qx, qy, qz, qw = Rotation.from_matrix(r_mount).as_quat()
-    pose = camera_pose(
-        lat,
-        lon,
-        h,
-        quat_from_euler_zyx(*np.radians(ypr)),
-        CameraMount((qw, qx, qy, qz)),
-        MapFrame(CRS),
-    )
+    pose = pose_under_test(lat, lon, h, ypr, mount)
     out = renderers[True].render(build_mesh(terrain, pose, DISTORTED, SPEC), pose)
     ground = np.isin(ref, CLASSES)
     assert ground.mean() > 0.3
@@ -306,20 +298,12 @@ _PLATFORM_SCRIPT = """
 import os, sys
 sys.path.insert(0, {tests!r})
 import numpy as np
-from test_render import CASES, DISTORTED, SPEC, CRS, make_terrain, reference, Rotation
-from autoseg.geo.camera import CameraMount
-from autoseg.geo.pose import camera_pose
-from autoseg.geo.rotations import quat_from_euler_zyx
-from autoseg.geo.utm import MapFrame
+from test_render import CASES, DISTORTED, SPEC, make_terrain, pose_under_test, reference
 from autoseg.render import LabelRenderer
 from autoseg.terrain import build_mesh
 lat, lon, h, ypr, mypr, a, b, c, _ = CASES["sloped_mount_roll_far_zone"]
 ref, _, (e0, n0) = reference(DISTORTED, lat, lon, h, ypr, mypr, a, b, c)
-r_mount = Rotation.from_euler("ZYX", mypr, degrees=True).as_matrix() @ np.array(
-    [[0, 0, 1], [1, 0, 0], [0, 1, 0]], dtype=float)
-qx, qy, qz, qw = Rotation.from_matrix(r_mount).as_quat()
-q = quat_from_euler_zyx(*np.radians(ypr))
-pose = camera_pose(lat, lon, h, q, CameraMount((qw, qx, qy, qz)), MapFrame(CRS))
+pose = pose_under_test(lat, lon, h, ypr, mypr)
 with LabelRenderer(DISTORTED) as r:
     out = r.render(build_mesh(make_terrain(e0, n0, a, b, c), pose, DISTORTED, SPEC), pose)
 np.save({out!r}, out.labels)

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from autoseg import classes
 from autoseg.sources.base import GeoRaster, GridSpec, LayerRequest
 from autoseg.sources.cache import CacheKey, RasterCache
 from autoseg.sources.retry import (
@@ -39,18 +40,9 @@ from autoseg.sources.stac import wgs84_bbox
 log = logging.getLogger(__name__)
 
 DYNAMIC_WORLD = "GOOGLE/DYNAMICWORLD/V1"
-#: Dynamic World's probability bands, in the order of the dynamic-world scheme's ids 0..8.
-PROB_BANDS = (
-    "water",
-    "trees",
-    "grass",
-    "flooded_vegetation",
-    "crops",
-    "shrub_and_scrub",
-    "built",
-    "bare",
-    "snow_and_ice",
-)
+#: Dynamic World's probability bands: its class names, in the dynamic-world scheme's id order 0..8
+#: (one table: autoseg/data/classes.yaml).
+PROB_BANDS: tuple[str, ...] = classes.scheme("dynamic-world").names
 #: computePixels' documented limits: 48 MiB per response, 32768 pixels per side.
 MAX_REQUEST_BYTES = 48 * 1024 * 1024
 MAX_SIDE = 32768

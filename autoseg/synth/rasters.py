@@ -25,13 +25,12 @@ from pyproj import CRS
 from rasterio.warp import Resampling, calculate_default_transform, reproject
 from scipy.ndimage import gaussian_filter
 
+from autoseg import classes
 from autoseg.synth.noise import fbm_grid
 from autoseg.synth.world import BARE, CROPS, GRASS, WATER, WorldLayers
 
-DW_BANDS = (
-    "water", "trees", "grass", "flooded_vegetation", "crops", "shrub_and_scrub", "built", "bare",
-    "snow_and_ice",
-)  # fmt: skip
+#: Dynamic World's probability band names: its class names in id order (classes.yaml).
+DW_BANDS: tuple[str, ...] = classes.scheme("dynamic-world").names
 
 
 def write_geotiff(
