@@ -2,8 +2,10 @@
 
 Every scheme (a land cover product, an evaluation class set, a dataset's ground truth) and every
 mapping lives as data in ``autoseg/data/classes.yaml``; this module only reads and composes them.
-A newcomer adding a land cover product adds its scheme and its ``<product>->cm6`` (and
-``->crf7``) mapping there, nothing else.
+A newcomer adding a land cover product adds its scheme and its ``<product>->cm6`` and
+``<product>->crf7`` mappings there, nothing else; the two must agree (``<product>->cm6`` equals
+``<product>->crf7->cm6`` for every id, enforced by ``tests/test_classes.py``), so refined and
+unrefined runs give each product class the same evaluation class.
 
 Label conventions used across autoseg:
 
@@ -118,6 +120,12 @@ def scheme_names() -> list[str]:
 def class_sets() -> list[str]:
     """Names of the evaluation class sets (``cm6``, ``cm5``, ``cm3``)."""
     return list(_load()["class_sets"])
+
+
+def direct_mappings() -> list[tuple[str, str]]:
+    """The ``(src, dst)`` scheme pairs with a mapping written in the data (before composition)."""
+    pairs = (key.split("->") for key in _load()["mappings"])
+    return [(src, dst) for src, dst in pairs]
 
 
 @cache

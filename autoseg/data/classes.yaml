@@ -48,9 +48,10 @@ schemes:
       100: {name: moss_and_lichen, color: "#fae6a0"}
   chesapeake-7:
     description: >-
-      Chesapeake Conservancy land cover, 7 classes (Planetary Computer chesapeake-lc-7, 1 m).
-      Pixel value 0 is the product's nodata (autoseg reads it as 255); 7 is the Aberdeen Proving
-      Ground, a military area the product leaves unclassified (mapped to ignore).
+      Chesapeake Conservancy land cover, 7 classes (Planetary Computer chesapeake-lc-7, 1 m;
+      classes and colours as the collection's template). Pixel value 15 is the product's nodata
+      (autoseg reads it as 255); 7 is the Aberdeen Proving Ground, a military area the product
+      leaves unclassified (mapped to ignore).
     classes:
       1: {name: water, color: "#00c5ff"}
       2: {name: tree_canopy_and_shrubs, color: "#267300"}
@@ -58,7 +59,41 @@ schemes:
       4: {name: barren, color: "#ffaa00"}
       5: {name: impervious_surfaces, color: "#9c9c9c"}
       6: {name: impervious_roads, color: "#000000"}
-      7: {name: aberdeen_proving_ground, color: "#ff0000"}
+      7: {name: aberdeen_proving_ground, color: "#c500ff"}
+  chesapeake-13:
+    description: >-
+      Chesapeake Conservancy land cover, 13 classes (Planetary Computer chesapeake-lc-13, 1 m;
+      classes and colours as the collection's template). Pixel value 0 is the product's nodata
+      (autoseg reads it as 255); 13 is the Aberdeen Proving Ground, left unclassified (ignore).
+    classes:
+      1: {name: water, color: "#00c5ff"}
+      2: {name: emergent_wetlands, color: "#00a884"}
+      3: {name: tree_canopy, color: "#267300"}
+      4: {name: shrubland, color: "#4ce600"}
+      5: {name: low_vegetation, color: "#a3ff73"}
+      6: {name: barren, color: "#ffaa00"}
+      7: {name: structures, color: "#ff0000"}
+      8: {name: impervious_surfaces, color: "#9c9c9c"}
+      9: {name: impervious_roads, color: "#000000"}
+      10: {name: tree_canopy_over_structures, color: "#737300"}
+      11: {name: tree_canopy_over_impervious_surfaces, color: "#e6e600"}
+      12: {name: tree_canopy_over_impervious_roads, color: "#ffff73"}
+      13: {name: aberdeen_proving_ground, color: "#c500ff"}
+  openearthmap:
+    description: >-
+      OpenEarthMap land cover, 8 classes (Xia et al. 2023; 0.25-0.5 m; the paper uses the
+      predictions of OEM's pretrained U-Net). Ids as in the dataset's label images, colours OEM's
+      palette; 0 is OEM's unknown / unlabelled (mapped to ignore).
+    classes:
+      0: {name: unknown, color: "#000000"}
+      1: {name: bareland, color: "#800000"}
+      2: {name: rangeland, color: "#00ff24"}
+      3: {name: developed_space, color: "#949494"}
+      4: {name: road, color: "#ffffff"}
+      5: {name: tree, color: "#226126"}
+      6: {name: water, color: "#0045ff"}
+      7: {name: agriculture_land, color: "#4bb549"}
+      8: {name: building, color: "#de1f07"}
   cm6:
     description: CM-6 evaluation class set (paper, Sec. V)
     classes:
@@ -97,34 +132,165 @@ schemes:
 class_sets: [cm6, cm5, cm3]
 
 mappings:
-  # land cover products -> CM-6
-  dynamic-world->cm6: {water: water, trees: trees, grass: low_vegetation, flooded_vegetation: low_vegetation,
-                       crops: low_vegetation, shrub_and_scrub: low_vegetation, built: built, bare: ground,
-                       snow_and_ice: ground}
-  io-lulc->cm6: {no_data: ignore, water: water, trees: trees, flooded_vegetation: low_vegetation, crops: low_vegetation,
-                 built_area: built, bare_ground: ground, snow_ice: ground, clouds: ignore, rangeland: low_vegetation}
-  esa-worldcover->cm6: {no_data: ignore, tree_cover: trees, shrubland: low_vegetation, grassland: low_vegetation,
-                        cropland: low_vegetation, built_up: built, bare_sparse_vegetation: ground, snow_and_ice: ground,
-                        permanent_water: water, herbaceous_wetland: low_vegetation, mangroves: trees,
-                        moss_and_lichen: low_vegetation}
-  chesapeake-7->cm6: {water: water, tree_canopy_and_shrubs: trees, low_vegetation: low_vegetation,
-                      barren: ground, impervious_surfaces: built, impervious_roads: built,
-                      aberdeen_proving_ground: ignore}
-  # coarsening of the evaluation sets
+  # Rules every product mapping keeps (tests/test_classes.py enforces the first):
+  # * <product>->cm6 equals <product>->crf7->cm6 for every id: a run refined by the land cover CRF
+  #   (crf7 ids, evaluated through crf7->cm6) and an unrefined run (the product mapped to cm6
+  #   directly) give each product class the same CM class; cm5 / cm3 compose through cm6.
+  # * Snow and ice is `ignore` (255) in every product and every path (cm6 and crf7), as in the
+  #   paper's code (don't-care): the evaluation sets have no snow class, so any CM class would be
+  #   a guess scored as a fact. (Before, it was `ground` in cm6 and `bare` in crf7.)
+  # * A product's no-data / cloud / unclassified codes are `ignore`.
+
+  # ---- land cover products -> CM-6
+  dynamic-world->cm6:
+    water: water
+    trees: trees
+    grass: low_vegetation
+    flooded_vegetation: low_vegetation
+    crops: low_vegetation
+    shrub_and_scrub: low_vegetation
+    built: built
+    bare: ground
+    snow_and_ice: ignore  # paper's code: don't-care (255), see the rules above
+  io-lulc->cm6:
+    no_data: ignore
+    water: water
+    trees: trees
+    flooded_vegetation: low_vegetation
+    crops: low_vegetation
+    built_area: built
+    bare_ground: ground
+    snow_ice: ignore  # as Dynamic World's snow_and_ice (paper's code: don't-care)
+    clouds: ignore
+    rangeland: low_vegetation
+  esa-worldcover->cm6:
+    no_data: ignore
+    tree_cover: trees
+    shrubland: low_vegetation
+    grassland: low_vegetation
+    cropland: low_vegetation
+    built_up: built
+    bare_sparse_vegetation: ground
+    snow_and_ice: ignore  # as Dynamic World's snow_and_ice (paper's code: don't-care)
+    permanent_water: water
+    herbaceous_wetland: low_vegetation
+    mangroves: trees  # mangroves are trees (woody canopy seen from above); crf7 agrees
+    moss_and_lichen: low_vegetation
+  chesapeake-7->cm6:
+    water: water
+    tree_canopy_and_shrubs: trees
+    low_vegetation: low_vegetation
+    barren: ground
+    impervious_surfaces: built
+    impervious_roads: built
+    aberdeen_proving_ground: ignore
+  chesapeake-13->cm6:
+    water: water
+    emergent_wetlands: low_vegetation  # herbaceous wetland, as Dynamic World's flooded_vegetation
+    tree_canopy: trees
+    shrubland: low_vegetation  # as Dynamic World's shrub_and_scrub
+    low_vegetation: low_vegetation
+    barren: ground
+    structures: built
+    impervious_surfaces: built
+    impervious_roads: built
+    # Tree canopy over X -> trees: from the UAV's oblique view the canopy is what the camera sees
+    # (the roof, pavement or road under it is hidden), as tree_canopy_and_shrubs in chesapeake-7.
+    tree_canopy_over_structures: trees
+    tree_canopy_over_impervious_surfaces: trees
+    tree_canopy_over_impervious_roads: trees
+    aberdeen_proving_ground: ignore  # unclassified by the product
+  openearthmap->cm6:
+    unknown: ignore
+    bareland: ground
+    # rangeland: OEM's non-cropped grass and shrub (OEM has no separate grass or shrub class)
+    rangeland: low_vegetation
+    # developed space: OEM's man-made surfaces other than buildings and roads (pavement, parking
+    # lots, sidewalks, plazas): built, as Chesapeake's impervious surfaces
+    developed_space: built
+    road: built
+    tree: trees
+    water: water
+    agriculture_land: low_vegetation
+    building: built
+
+  # ---- coarsening of the evaluation sets
   cm6->cm5: {water: water, trees: vegetation, low_vegetation: vegetation, built: built, ground: ground, sky: sky}
   cm6->cm3: {water: water, trees: land, low_vegetation: land, built: land, ground: land, sky: sky}
   cm5->cm3: {water: water, vegetation: land, built: land, ground: land, sky: sky}
-  # land cover products -> the CRF's 7 common classes
-  dynamic-world->crf7: {water: water, trees: trees, grass: low_vegetation, flooded_vegetation: wetland,
-                        crops: low_vegetation, shrub_and_scrub: shrub, built: built, bare: bare, snow_and_ice: bare}
-  io-lulc->crf7: {no_data: ignore, water: water, trees: trees, flooded_vegetation: wetland, crops: low_vegetation,
-                  built_area: built, bare_ground: bare, snow_ice: bare, clouds: ignore, rangeland: shrub}
-  esa-worldcover->crf7: {no_data: ignore, tree_cover: trees, shrubland: shrub, grassland: low_vegetation,
-                         cropland: low_vegetation, built_up: built, bare_sparse_vegetation: bare, snow_and_ice: bare,
-                         permanent_water: water, herbaceous_wetland: wetland, mangroves: wetland,
-                         moss_and_lichen: low_vegetation}
-  chesapeake-7->crf7: {water: water, tree_canopy_and_shrubs: trees, low_vegetation: low_vegetation,
-                       barren: bare, impervious_surfaces: built, impervious_roads: built,
-                       aberdeen_proving_ground: ignore}
+
+  # ---- land cover products -> the CRF's 7 common classes
+  dynamic-world->crf7:
+    water: water
+    trees: trees
+    grass: low_vegetation
+    flooded_vegetation: wetland
+    crops: low_vegetation
+    shrub_and_scrub: shrub
+    built: built
+    bare: bare
+    snow_and_ice: ignore  # paper's code: don't-care (255), see the rules above
+  io-lulc->crf7:
+    no_data: ignore
+    water: water
+    trees: trees
+    flooded_vegetation: wetland
+    crops: low_vegetation
+    built_area: built
+    bare_ground: bare
+    snow_ice: ignore  # as in io-lulc->cm6
+    clouds: ignore
+    rangeland: shrub  # IO's rangeland merges grass and scrub; cm6 low_vegetation either way
+  esa-worldcover->crf7:
+    no_data: ignore
+    tree_cover: trees
+    shrubland: shrub
+    grassland: low_vegetation
+    cropland: low_vegetation
+    built_up: built
+    bare_sparse_vegetation: bare
+    snow_and_ice: ignore  # as in esa-worldcover->cm6
+    permanent_water: water
+    herbaceous_wetland: wetland
+    # mangroves are trees, not wetland: crf7 wetland is herbaceous (-> cm6 low_vegetation), and
+    # mapping mangroves there made refined runs call them low_vegetation where unrefined runs
+    # called them trees
+    mangroves: trees
+    moss_and_lichen: low_vegetation
+  chesapeake-7->crf7:
+    water: water
+    tree_canopy_and_shrubs: trees
+    low_vegetation: low_vegetation
+    barren: bare
+    impervious_surfaces: built
+    impervious_roads: built
+    aberdeen_proving_ground: ignore
+  chesapeake-13->crf7:
+    water: water
+    emergent_wetlands: wetland
+    tree_canopy: trees
+    shrubland: shrub
+    low_vegetation: low_vegetation
+    barren: bare
+    structures: built
+    impervious_surfaces: built
+    impervious_roads: built
+    tree_canopy_over_structures: trees  # the canopy is what is seen (see chesapeake-13->cm6)
+    tree_canopy_over_impervious_surfaces: trees
+    tree_canopy_over_impervious_roads: trees
+    aberdeen_proving_ground: ignore
+  openearthmap->crf7:
+    unknown: ignore
+    bareland: bare
+    # rangeland -> low_vegetation, not shrub: OEM has no grass class, so its rangeland holds the
+    # lawns, meadows and pasture that make most of it (IO-LULC's rangeland, defined with scrub,
+    # is shrub); cm6 low_vegetation either way
+    rangeland: low_vegetation
+    developed_space: built
+    road: built
+    tree: trees
+    water: water
+    agriculture_land: low_vegetation
+    building: built
   crf7->cm6: {water: water, trees: trees, low_vegetation: low_vegetation, shrub: low_vegetation,
               wetland: low_vegetation, built: built, bare: ground}
