@@ -28,7 +28,14 @@ from autoseg.geo.utm import MapFrame
 from autoseg.layout import OutputLayout
 from autoseg.metrics import confusion_matrix
 from autoseg.outputs import overlay, read_label_png, write_json, write_label_png, write_png_rgb
-from autoseg.refine.registry import LabelRefiner, make_refiner
+from autoseg.refine.regions import Protection, frame_regions, protect
+from autoseg.refine.registry import (
+    LabelRefiner,
+    RefinerChoice,
+    VoteRefiner,
+    make_refiner,
+    resolve_refiner,
+)
 from autoseg.render import LabelRenderer
 from autoseg.site import campaign_map_frame
 from autoseg.terrain import MeshSpec, SemanticTerrain, build_mesh
@@ -36,11 +43,20 @@ from autoseg.terrain import MeshSpec, SemanticTerrain, build_mesh
 
 @dataclass(frozen=True)
 class LabelSettings:
-    """What a run produces: the refiner (mask generator) and the class set of the labels."""
+    """What a run produces: the refiner and the class set of the labels.
 
-    refiner: str = "slic"
+    Attributes:
+        refiner: a registered refiner, or ``auto`` (:func:`autoseg.refine.registry.resolve_refiner`).
+        class_set: the class set of labels and metrics.
+        refiner_options: keyword options of the refiner.
+        safeguards: keep refiners from crossing the horizon or erasing a large projected class
+            (:mod:`autoseg.refine.regions`); off only to measure what they would do.
+    """
+
+    refiner: str = "auto"
     class_set: str = "cm6"
     refiner_options: dict[str, Any] = field(default_factory=dict)
+    safeguards: bool = True
 
     def fingerprint(self, extra: str = "") -> str:
         """A short hash naming these settings (stored with every finished frame)."""
@@ -104,13 +120,48 @@ def campaign_labeler(
 
 
 @dataclass
+class Projection:
+    """One frame's projection: labels in the class set, regions and range, with stage timings.
+
+    Attributes:
+        projected: uint8 ``(H, W)`` class-set ids, 255 unknown.
+        regions: uint8 ``(H, W)`` ground / sky (:func:`autoseg.refine.regions.frame_regions`).
+        depth: float32 ``(H, W)`` metres along the optical axis, 0 where no terrain was met.
+        timings: seconds per stage (``mesh_s``, ``render_s``).
+    """
+
+    projected: np.ndarray
+    regions: np.ndarray
+    depth: np.ndarray
+    timings: dict[str, float]
+
+
+@dataclass
 class LabeledFrame:
-    """One frame's results: the preprocessed thermal image and its labels in the class set."""
+    """One frame's results: the preprocessed thermal image and its labels in the class set.
+
+    Attributes:
+        thermal8: the preprocessed frame.
+        projected: projected labels.
+        refined: refined labels (after the safeguards).
+        timings: seconds per stage.
+        regions: ground / sky of every pixel.
+        depth: range along the optical axis (0: no terrain).
+        purity: the vote's purity per pixel (NaN where no vote reached; None for refiners that do
+            not vote).
+        crossed: pixels the region safeguard gave back their projected label.
+        restored: class ids the keep-a-class safeguard gave back their projected pixels.
+    """
 
     thermal8: np.ndarray
     projected: np.ndarray
     refined: np.ndarray
     timings: dict[str, float]
+    regions: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    purity: np.ndarray | None = None
+    crossed: int = 0
+    restored: tuple[int, ...] = ()
 
 
 class FrameLabeler:
@@ -137,11 +188,17 @@ class FrameLabeler:
         self.mesh_spec = mesh_spec or MeshSpec()
         self.scheme = classes.scheme(settings.class_set)
         self.lut = classes.lookup_table(landcover_scheme, settings.class_set)
-        self.refiner = refiner or make_refiner(settings.refiner, **settings.refiner_options)
+        if refiner is None:
+            self.choice = resolve_refiner(settings.refiner, settings.refiner_options)
+            refiner = make_refiner(self.choice.name, **settings.refiner_options)
+        else:
+            self.choice = RefinerChoice(settings.refiner, refiner.name, "given to the labeler")
+        self.refiner = refiner
+        self.protection = Protection()
         self.renderer = LabelRenderer(camera)
 
-    def project(self, pose: FramePose) -> tuple[np.ndarray, dict[str, float]]:
-        """Projected labels (class-set ids, 255 unknown) for a pose, with stage timings."""
+    def render(self, pose: FramePose) -> Projection:
+        """The projection of a pose: labels, regions and range."""
         t0 = time.perf_counter()
         cam_pose = camera_pose(
             pose.lat, pose.lon, pose.height, pose.q_ned_body, self.mount, self.map_frame
@@ -150,8 +207,38 @@ class FrameLabeler:
         t1 = time.perf_counter()
         result = self.renderer.render(mesh, cam_pose)
         t2 = time.perf_counter()
-        projected = self.lut[result.labels]
-        return projected, {"mesh_s": t1 - t0, "render_s": t2 - t1}
+        return Projection(
+            self.lut[result.labels],
+            frame_regions(result.labels),
+            result.depth,
+            {"mesh_s": t1 - t0, "render_s": t2 - t1},
+        )
+
+    def project(self, pose: FramePose) -> tuple[np.ndarray, dict[str, float]]:
+        """Projected labels (class-set ids, 255 unknown) for a pose, with stage timings."""
+        p = self.render(pose)
+        return p.projected, p.timings
+
+    def refine(
+        self, image8: np.ndarray, projected: np.ndarray, regions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray | None, int, tuple[int, ...]]:
+        """Refine, then apply the safeguards (unless the settings turn them off).
+
+        Returns:
+            ``(labels, purity, crossed, restored)``: purity is None for refiners that do not vote.
+        """
+        guard = self.settings.safeguards
+        purity = None
+        if isinstance(self.refiner, VoteRefiner):
+            refined, purity = self.refiner.refine_with_purity(
+                image8, projected, regions if guard else None
+            )
+        else:
+            refined = self.refiner.refine(image8, projected)
+        if not guard:
+            return refined, purity, 0, ()
+        p = protect(projected, refined, regions, self.protection)
+        return p.labels, purity, p.crossed, p.restored
 
     def label(self, frame: np.ndarray, pose: FramePose) -> LabeledFrame:
         """Label one raw thermal frame taken at ``pose``."""
@@ -163,12 +250,23 @@ class FrameLabeler:
         t0 = time.perf_counter()
         image8 = thermal.preprocess(frame)
         t1 = time.perf_counter()
-        projected, timings = self.project(pose)
+        proj = self.render(pose)
+        timings = dict(proj.timings)
         t2 = time.perf_counter()
-        refined = self.refiner.refine(image8, projected)
+        refined, purity, crossed, restored = self.refine(image8, proj.projected, proj.regions)
         t3 = time.perf_counter()
         timings.update(preprocess_s=t1 - t0, refine_s=t3 - t2, total_s=t3 - t0)
-        return LabeledFrame(image8, projected, refined, timings)
+        return LabeledFrame(
+            image8,
+            proj.projected,
+            refined,
+            timings,
+            proj.regions,
+            proj.depth,
+            purity,
+            crossed,
+            restored,
+        )
 
     def close(self) -> None:
         """Release the GL context."""

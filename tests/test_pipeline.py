@@ -135,3 +135,23 @@ def test_settings_fingerprint_changes_with_settings():
         != LabelSettings("felzenszwalb", "cm6").fingerprint()
     )
     assert a != LabelSettings("slic", "cm6", {"n_segments": 200}).fingerprint()
+
+
+def test_labeler_keeps_the_sky_and_terrain_apart_and_says_which_refiner(setup):
+    camp, traj, poses, make = setup
+    from autoseg import thermal
+
+    sky = 5  # CM-6
+    with make("slic") as labeler:
+        assert (labeler.choice.name, labeler.choice.requested) == ("slic", "slic")
+        for frame, pose in list(zip(traj.frames, poses, strict=True))[:2]:
+            result = labeler.label(thermal.read_frame(frame.path), pose)
+            in_sky = result.regions == 1
+            assert in_sky.any() and (result.projected[in_sky] == sky).all()
+            assert (result.refined[in_sky] == sky).all()
+            assert not (result.refined[~in_sky] == sky).any()
+            assert result.purity is not None and np.nanmax(result.purity) <= 1.0
+            assert result.depth.shape == result.refined.shape and (result.depth > 0).any()
+    with make("auto") as labeler:
+        assert labeler.choice.requested == "auto" and labeler.choice.name == "crf"
+        assert "no SAM checkpoint" in labeler.choice.reason

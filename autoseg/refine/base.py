@@ -84,6 +84,39 @@ def vote(projected: np.ndarray, segments: Segments, *, unknown: int = UNKNOWN) -
     Returns:
         uint8 ``(H, W)`` refined labels. Ties go to the smallest class id.
     """
+    return vote_with_purity(projected, segments, unknown=unknown)[0]
+
+
+def vote_with_purity(
+    projected: np.ndarray, segments: Segments, *, unknown: int = UNKNOWN
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`vote`, and the purity of the vote each pixel's label came from.
+
+    The purity of a segment is the fraction of its voting pixels that voted for the winner
+    (1 = every projected pixel inside agreed). A pixel painted by a segment gets that segment's
+    purity; a pixel no vote reached (no segment, or a segment without voters) gets NaN.
+
+    Returns:
+        ``(labels, purity)``: uint8 ``(H, W)`` as :func:`vote`, float32 ``(H, W)`` in [0, 1] or NaN.
+    """
+    projected = _check_projected(projected)
+    if projected.shape != segments.shape:
+        raise ValueError(
+            f"projected labels {projected.shape} and segments {segments.shape} differ in shape"
+        )
+    labels = projected.ravel()
+    voters = labels != unknown
+    out = projected.copy().ravel()
+    purity = np.full(labels.size, np.nan, dtype=np.float32)
+    if segments.label_map is not None:
+        _vote_partition(labels, voters, out, purity, segments.label_map.ravel())
+    else:
+        assert segments.masks is not None
+        _vote_masks(labels, voters, out, purity, segments.masks)
+    return out.reshape(projected.shape), purity.reshape(projected.shape)
+
+
+def _check_projected(projected: np.ndarray) -> np.ndarray:
     projected = np.asarray(projected)
     if projected.dtype != np.uint8:
         if not np.issubdtype(projected.dtype, np.integer) or (
@@ -94,29 +127,17 @@ def vote(projected: np.ndarray, segments: Segments, *, unknown: int = UNKNOWN) -
                 "values outside 0..255; map them to the class set with autoseg.classes.map_labels"
             )
         projected = projected.astype(np.uint8)
-    if projected.shape != segments.shape:
-        raise ValueError(
-            f"projected labels {projected.shape} and segments {segments.shape} differ in shape"
-        )
-    labels = projected.ravel()
-    voters = labels != unknown
-    out = projected.copy().ravel()
-    if segments.label_map is not None:
-        return _vote_partition(labels, voters, out, segments.label_map.ravel()).reshape(
-            projected.shape
-        )
-    assert segments.masks is not None
-    return _vote_masks(labels, voters, out, segments.masks).reshape(projected.shape)
+    return projected
 
 
 def _vote_partition(
-    labels: np.ndarray, voters: np.ndarray, out: np.ndarray, seg: np.ndarray
-) -> np.ndarray:
-    """Per-segment majority by one ``bincount`` over (segment, class) pairs."""
+    labels: np.ndarray, voters: np.ndarray, out: np.ndarray, purity: np.ndarray, seg: np.ndarray
+) -> None:
+    """Per-segment majority by one ``bincount`` over (segment, class) pairs (in place)."""
     seg = seg.astype(np.int64, copy=False)
     covered = seg >= 0
     if not covered.any():
-        return out
+        return
     n_seg = int(seg.max()) + 1
     if n_seg > 4 * covered.sum():  # sparse ids: compact them first
         _, compact = np.unique(seg[covered], return_inverse=True)
@@ -126,33 +147,37 @@ def _vote_partition(
     ok = covered & voters
     counts = np.bincount(seg[ok] * 256 + labels[ok], minlength=n_seg * 256).reshape(n_seg, 256)
     winner = counts.argmax(axis=1).astype(np.uint8)
-    has_vote = counts.max(axis=1) > 0
+    top = counts.max(axis=1)
+    has_vote = top > 0
+    seg_purity = (top / np.maximum(counts.sum(axis=1), 1)).astype(np.float32)
     assign = covered.copy()
     assign[covered] = has_vote[seg[covered]]
     out[assign] = winner[seg[assign]]
-    return out
+    purity[assign] = seg_purity[seg[assign]]
 
 
 def _vote_masks(
-    labels: np.ndarray, voters: np.ndarray, out: np.ndarray, masks: np.ndarray
-) -> np.ndarray:
+    labels: np.ndarray, voters: np.ndarray, out: np.ndarray, purity: np.ndarray, masks: np.ndarray
+) -> None:
     """Per-mask majority by population counts of packed bit sets, then painting in order."""
     n = masks.shape[0]
     if n == 0:
-        return out
+        return
     flat = masks.reshape(n, labels.size)
     classes = np.unique(labels[voters])
     if classes.size == 0:
-        return out
+        return
     packed = _pack(flat)  # (N, words) uint64
     counts = np.empty((n, classes.size), dtype=np.int64)
     for j, c in enumerate(classes):  # a loop over classes (<= 255), not pixels
         counts[:, j] = np.bitwise_count(packed & _pack((labels == c)[None])[0]).sum(axis=1)
     winner = classes[counts.argmax(axis=1)].astype(np.uint8)
-    has_vote = counts.max(axis=1) > 0
+    top = counts.max(axis=1)
+    has_vote = top > 0
+    mask_purity = (top / np.maximum(counts.sum(axis=1), 1)).astype(np.float32)
     for i in np.flatnonzero(has_vote):  # painting order matters: loop over masks, not pixels
         out[flat[i]] = winner[i]
-    return out
+        purity[flat[i]] = mask_purity[i]
 
 
 def _pack(bits: np.ndarray) -> np.ndarray:

@@ -26,17 +26,30 @@ add refiners through the ``autoseg.refiners`` entry-point group (``name = "pkg.m
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from autoseg.refine.base import MaskGenerator, NoRefinement, vote
+from autoseg.refine.base import MaskGenerator, NoRefinement, vote_with_purity
+from autoseg.refine.regions import split_segments
 from autoseg.refine.superpixels import FelzenszwalbGenerator, SlicGenerator
 
 ENTRY_POINT_GROUP = "autoseg.refiners"
+
+AUTO = "auto"
+"""The name that picks a refiner (:func:`resolve_refiner`): SAM with a checkpoint, else the best on CPU."""
+
+SAM_CHECKPOINT_ENV = "AUTOSEG_SAM_CHECKPOINT"
+"""Environment variable naming the SAM checkpoint file (read by :mod:`autoseg.refine.sam` too)."""
+
+CPU_RANKING: tuple[str, ...] = ("crf", "felzenszwalb", "slic", "none")
+"""Refiners that need no model checkpoint, best first: the order of their trajectory-averaged
+CM-6 mIoU on generated campaigns (docs/results.md, ``bench/refiner_table.py``). ``auto`` takes the
+first whose dependencies load."""
 
 LAZY_MODULES: dict[str, str] = {
     "sam": "autoseg.refine.sam",
@@ -71,9 +84,24 @@ class VoteRefiner:
         """The generator's name."""
         return self.generator.name
 
-    def refine(self, image: np.ndarray, projected: np.ndarray) -> np.ndarray:
-        """Segment ``image`` and give each segment its most frequent projected class."""
-        return vote(projected, self.generator.generate(image))
+    def refine(
+        self, image: np.ndarray, projected: np.ndarray, regions: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Segment ``image`` and give each segment its most frequent projected class.
+
+        With ``regions`` (:func:`autoseg.refine.regions.frame_regions`), each segment's sky and
+        ground parts vote separately.
+        """
+        return self.refine_with_purity(image, projected, regions)[0]
+
+    def refine_with_purity(
+        self, image: np.ndarray, projected: np.ndarray, regions: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`refine`, and each pixel's vote purity (:func:`~autoseg.refine.base.vote_with_purity`)."""
+        segments = self.generator.generate(image)
+        if regions is not None:
+            segments = split_segments(segments, regions)
+        return vote_with_purity(projected, segments)
 
 
 Factory = Callable[..., Any]
@@ -111,6 +139,77 @@ def _entry_point_factories() -> dict[str, Any]:
 def known_refiners() -> list[str]:
     """All refiner names that can be asked for (registered, lazy and entry points)."""
     return sorted(set(_REGISTRY) | set(LAZY_MODULES) | set(_entry_point_factories()))
+
+
+def refiner_choices() -> list[str]:
+    """What ``--refiner`` accepts: ``auto`` first, then :func:`known_refiners`."""
+    return [AUTO, *known_refiners()]
+
+
+@dataclass(frozen=True)
+class RefinerChoice:
+    """The refiner a run uses and why (printed by the CLI, kept in ``run.json``).
+
+    Attributes:
+        requested: what was asked for (``auto`` or a refiner name).
+        name: the refiner used.
+        reason: why, in one sentence.
+    """
+
+    requested: str
+    name: str
+    reason: str
+
+
+def resolve_refiner(
+    name: str, options: Mapping[str, Any] | None = None, *, environ: Mapping[str, str] | None = None
+) -> RefinerChoice:
+    """Resolve ``auto`` to a refiner; any other known name resolves to itself.
+
+    ``auto`` is ``sam`` when a SAM checkpoint is configured (the refiner option ``checkpoint``, or
+    ``$AUTOSEG_SAM_CHECKPOINT``), else the first refiner of :data:`CPU_RANKING` whose module loads.
+
+    Args:
+        name: ``auto`` or a refiner name.
+        options: the refiner options of the run (``checkpoint`` is looked for there).
+        environ: the environment (default ``os.environ``).
+
+    Raises:
+        ValueError: unknown name, or a configured SAM checkpoint that is not a file.
+    """
+    if name != AUTO:
+        if name not in known_refiners():
+            raise ValueError(f"unknown refiner {name!r}; known refiners: {refiner_choices()}")
+        return RefinerChoice(name, name, f"{name} was asked for")
+    options = options or {}
+    environ = os.environ if environ is None else environ
+    checkpoint, origin = options.get("checkpoint"), "the refiner option 'checkpoint'"
+    if not checkpoint:
+        checkpoint, origin = environ.get(SAM_CHECKPOINT_ENV), f"${SAM_CHECKPOINT_ENV}"
+    if checkpoint:
+        path = os.path.expanduser(str(checkpoint))
+        if not os.path.isfile(path):
+            raise ValueError(
+                f"refiner auto: the SAM checkpoint {path} (from {origin}) is not a file; fix the "
+                f"path, unset it to use the best CPU refiner, or ask for one (--refiner "
+                f"{CPU_RANKING[0]})"
+            )
+        return RefinerChoice(AUTO, "sam", f"a SAM checkpoint is configured ({origin}: {path})")
+    skipped = []
+    for candidate in CPU_RANKING:
+        try:
+            _factory(candidate)
+        except (RuntimeError, ValueError) as exc:
+            skipped.append(f"{candidate} unavailable: {exc}")
+            continue
+        reason = (
+            f"no SAM checkpoint configured (refiner option 'checkpoint' or ${SAM_CHECKPOINT_ENV}); "
+            f"{candidate} ranks best of the CPU refiners (docs/results.md)"
+        )
+        if skipped:
+            reason += "; " + "; ".join(skipped)
+        return RefinerChoice(AUTO, candidate, reason)
+    raise RuntimeError("refiner auto: no refiner of " + ", ".join(CPU_RANKING) + " loads")
 
 
 def _factory(name: str) -> Factory:

@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from autoseg.refine.base import Segments
+from autoseg.refine.registry import SAM_CHECKPOINT_ENV
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
@@ -55,7 +56,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 log = logging.getLogger(__name__)
 
-CHECKPOINT_ENV = "AUTOSEG_SAM_CHECKPOINT"
+CHECKPOINT_ENV = SAM_CHECKPOINT_ENV
 """Environment variable naming the SAM checkpoint file."""
 
 DEFAULT_CHECKPOINT_DIR = Path("~/.cache/autoseg/sam")

@@ -109,3 +109,19 @@ def test_bad_segments_and_shapes():
 def test_segments_count():
     assert Segments(label_map=np.array([[0, 0, 4], [-1, 4, 9]])).count == 3
     assert Segments(masks=np.zeros((5, 2, 2), dtype=bool)).count == 5
+
+
+def test_vote_purity_is_the_winners_share_of_the_votes():
+    from autoseg.refine.base import vote_with_purity
+
+    projected = np.array([[0, 0, 1, U], [1, 1, 1, 2]], dtype=np.uint8)
+    label_map = np.array([[0, 0, 0, 1], [0, 2, 2, -1]], dtype=np.int32)
+    out, purity = vote_with_purity(projected, Segments(label_map=label_map))
+    np.testing.assert_array_equal(out, vote(projected, Segments(label_map=label_map)))
+    # seg 0: {0, 0, 1, 1} -> 2 of 4; seg 1: only unknown -> no vote (NaN); seg 2: {1, 1}; hole NaN
+    np.testing.assert_allclose(purity, [[0.5, 0.5, 0.5, np.nan], [0.5, 1.0, 1.0, np.nan]])
+    masks = np.zeros((2, 2, 4), dtype=bool)
+    masks[0] = True  # {0: 2, 1: 4, 2: 1} -> 1, purity 4 / 7
+    masks[1, 0, :2] = True  # {0, 0} -> 0, purity 1, painted last
+    _, purity = vote_with_purity(projected, Segments(masks=masks))
+    np.testing.assert_allclose(purity, [[1, 1, 4 / 7, 4 / 7], [4 / 7] * 4], rtol=1e-6)

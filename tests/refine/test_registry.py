@@ -137,3 +137,43 @@ def test_register_refuses_silent_replacement(scratch_registry):
     register("slic", SlicGenerator)  # the same factory again is fine
     register("slic", _Threshold, replace=True)
     assert isinstance(make_generator("slic"), _Threshold)
+
+
+def test_auto_takes_sam_with_a_checkpoint_else_the_best_cpu_refiner(tmp_path):
+    from autoseg.refine.registry import (
+        AUTO,
+        CPU_RANKING,
+        SAM_CHECKPOINT_ENV,
+        refiner_choices,
+        resolve_refiner,
+    )
+
+    assert refiner_choices()[0] == AUTO and set(known_refiners()) <= set(refiner_choices())
+    choice = resolve_refiner(AUTO, {}, environ={})
+    assert CPU_RANKING[0] == "crf" and (choice.requested, choice.name) == ("auto", "crf")
+    assert "no SAM checkpoint configured" in choice.reason and "docs/results.md" in choice.reason
+    ckpt = tmp_path / "sam.pth"
+    ckpt.write_bytes(b"x")
+    by_env = resolve_refiner(AUTO, {}, environ={SAM_CHECKPOINT_ENV: str(ckpt)})
+    assert by_env.name == "sam" and f"${SAM_CHECKPOINT_ENV}" in by_env.reason
+    by_option = resolve_refiner(AUTO, {"checkpoint": str(ckpt)}, environ={})
+    assert by_option.name == "sam" and "option 'checkpoint'" in by_option.reason
+    with pytest.raises(ValueError, match="is not a file; fix the path"):
+        resolve_refiner(AUTO, {}, environ={SAM_CHECKPOINT_ENV: str(tmp_path / "nope.pth")})
+    assert resolve_refiner("slic", {}, environ={}).name == "slic"
+    with pytest.raises(ValueError, match="unknown refiner 'slick'.*'auto'"):
+        resolve_refiner("slick")
+
+
+def test_auto_skips_a_cpu_refiner_whose_module_does_not_load(scratch_registry, monkeypatch):
+    monkeypatch.setitem(registry.LAZY_MODULES, "crf", "autoseg_no_such_module")
+    registry._REGISTRY.pop("crf", None)
+    choice = registry.resolve_refiner("auto", {}, environ={})
+    assert choice.name == "felzenszwalb" and "crf unavailable" in choice.reason
+
+
+def test_sam_reads_the_checkpoint_variable_the_registry_names():
+    sam = pytest.importorskip("autoseg.refine.sam")
+    from autoseg.refine.registry import SAM_CHECKPOINT_ENV
+
+    assert sam.CHECKPOINT_ENV == SAM_CHECKPOINT_ENV == "AUTOSEG_SAM_CHECKPOINT"
