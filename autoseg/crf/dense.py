@@ -3,8 +3,11 @@
 Energy ``E(x | I) = sum_i psi_u(x_i) + sum_{i<j} psi_p(x_i, x_j)`` with
 
 * the **unary** ``psi_u = -log(clip(p, 0, 1) + eps)`` from the land cover's class probabilities
-  (Dynamic World's probability bands summed into the CRF's 7 common classes, or a one-hot with a
-  stated confidence for label-only products: :func:`onehot_probabilities`);
+  (Dynamic World's probability bands merged into the CRF's 7 common classes by taking the
+  **maximum** of the bands that merge, then renormalised: :func:`map_probabilities`; or a one-hot
+  with a stated confidence for label-only products: :func:`onehot_probabilities`). The maximum,
+  not the sum, is what the paper's presets were tuned with: a sum lets a class made of several
+  weak source classes (grass + crops + ...) outvote one confident class;
 * the **pairwise** potential, the paper's generalised kernel (after Kamnitsas et al.):
   ``mu(x_i, x_j) [ w1 exp(-|p_ij|^2 / (2 theta_alpha^2) - sum_b |I_ij,b|^2 / (2 theta_beta,b^2))
   + w2 exp(-|p_ij|^2 / (2 theta_gamma^2)) ]``: a bilateral kernel over pixel position and every
@@ -249,10 +252,16 @@ def onehot_probabilities(
 def map_probabilities(
     probs: np.ndarray, src_scheme: str, dst_scheme: str = CRF_SCHEME
 ) -> np.ndarray:
-    """Sum the probability bands of ``src_scheme`` into the classes of ``dst_scheme``.
+    """Merge the probability bands of ``src_scheme`` into the classes of ``dst_scheme``.
 
-    Band ``k`` of ``probs`` is the class with the ``k``-th smallest id of ``src_scheme``. Classes
-    mapped to ``ignore`` drop out; the result is renormalised (pixels with no mass get uniform).
+    Band ``k`` of ``probs`` is the class with the ``k``-th smallest id of ``src_scheme``. Where
+    several source classes map to one target class, the target takes the **maximum** of their
+    probabilities (as the paper's CRF presets were tuned), not their sum; a target class no source
+    class maps to gets 0. Classes mapped to ``ignore`` drop out. The result is renormalised over
+    the target classes so that each pixel sums to 1 (pixels with no mass get uniform).
+
+    Example (Dynamic World -> crf7): grass 0.3, crops 0.3, trees 0.4 give low_vegetation
+    0.3 / 0.7 = 0.43 and trees 0.4 / 0.7 = 0.57 (a sum would give low_vegetation 0.6).
 
     Returns:
         float32 ``(C_dst, H, W)``, where ``C_dst`` classes are in id order of ``dst_scheme``.
@@ -264,14 +273,12 @@ def map_probabilities(
             f"{probs.shape[0]} bands"
         )
     lut = lookup_table(src_scheme, dst_scheme)
-    dst_index = {cid: i for i, cid in enumerate(dst.ids)}
-    matrix = np.zeros((dst.num_classes, src.num_classes), dtype=np.float32)
-    for k, cid in enumerate(src.ids):
-        target = int(lut[cid])
-        if target != IGNORE:
-            matrix[dst_index[target], k] = 1.0
     p = np.nan_to_num(np.asarray(probs, dtype=np.float32), nan=0.0)
-    out = np.tensordot(matrix, p, axes=(1, 0))
+    out = np.zeros((dst.num_classes, *p.shape[1:]), dtype=np.float32)
+    for i, cid in enumerate(dst.ids):
+        bands = [k for k, src_id in enumerate(src.ids) if int(lut[src_id]) == cid]
+        if bands:
+            out[i] = p[bands].max(axis=0)
     total = out.sum(axis=0, keepdims=True)
     uniform = np.float32(1.0 / dst.num_classes)
     return np.where(total > 0, out / np.where(total > 0, total, 1), uniform).astype(np.float32)

@@ -87,11 +87,12 @@ def test_onehot_and_mapping():
         onehot_probabilities(np.array([[3]]), 3, 0.8)
     with pytest.raises(ValueError, match=r"\(1/C, 1\)"):
         onehot_probabilities(lab, 3, 0.2)
-    # Dynamic World's 9 probabilities -> crf7: grass + crops -> low_vegetation; snow -> bare
+    # Dynamic World's 9 probabilities -> crf7: grass, crops -> low_vegetation take the maximum;
+    # snow drops out (don't-care); renormalised: water 0.4 / 0.7, low_vegetation 0.3 / 0.7
     dw = np.zeros((9, 1, 1), np.float32)
     dw[[2, 4, 8, 0], 0, 0] = [0.3, 0.2, 0.1, 0.4]
     m = map_probabilities(dw, "dynamic-world")
-    np.testing.assert_allclose(m[:, 0, 0], [0.4, 0, 0.5, 0, 0, 0, 0.1], atol=1e-6)
+    np.testing.assert_allclose(m[:, 0, 0], [4 / 7, 0, 3 / 7, 0, 0, 0, 0], atol=1e-6)
     probs, valid = landcover_probabilities(
         np.concatenate([np.zeros((1, 1, 1)), dw]), "dynamic-world"
     )
@@ -102,6 +103,24 @@ def test_onehot_and_mapping():
     u = unary_from_probabilities(np.array([[[1.0]], [[0.0]]]))
     assert u.shape == (2, 1) and u.flags.c_contiguous
     np.testing.assert_allclose(u[:, 0], [-np.log(1 + 1e-5), -np.log(1e-5)], rtol=1e-5, atol=1e-7)
+
+
+def test_merged_classes_take_the_maximum_not_the_sum():
+    # grass 0.3 + crops 0.3 (both low_vegetation) against trees 0.4: a sum (0.6) would pick
+    # low_vegetation; the maximum, as the paper's presets were tuned, keeps trees
+    dw = np.zeros((9, 2, 1), np.float32)
+    dw[[1, 2, 4], 0, 0] = [0.4, 0.3, 0.3]
+    # second pixel: flooded vegetation (-> wetland) 0.5, shrub 0.2, built 0.1, bare 0.2
+    dw[[3, 5, 6, 7], 1, 0] = [0.5, 0.2, 0.1, 0.2]
+    m = map_probabilities(dw, "dynamic-world")
+    np.testing.assert_allclose(m[:, 0, 0], [0, 0.4 / 0.7, 0.3 / 0.7, 0, 0, 0, 0], atol=1e-6)
+    assert labels_from_marginals(m)[0, 0] == 1  # trees
+    np.testing.assert_allclose(m[:, 1, 0], [0, 0, 0, 0.2, 0.5, 0.1, 0.2], atol=1e-6)
+    np.testing.assert_allclose(m.sum(axis=0), 1.0, atol=1e-6)
+    # a pixel with no mass outside ignored classes (snow only) is uniform
+    snow = np.zeros((9, 1, 1), np.float32)
+    snow[8] = 1.0
+    np.testing.assert_allclose(map_probabilities(snow, "dynamic-world")[:, 0, 0], [1 / 7] * 7)
 
 
 def test_crf_snaps_coarse_land_cover_to_imagery_edges():
