@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from datetime import UTC, date, datetime, timedelta
+from datetime import UTC, date, datetime
 from pathlib import Path
 
 import numpy as np
@@ -40,22 +40,52 @@ DEFAULT_RESOLUTION_M: dict[LayerKind, float] = {
     "imagery": 1.0,
 }
 
-#: Default date window around the first frame: the land cover / imagery acquisition window.
-DEFAULT_DATE_WINDOW_DAYS = 182
+#: Most flight-path points a layer request carries for its coverage check.
+MAX_PATH_POINTS = 256
 
 
 @dataclass(frozen=True)
 class SiteFrame:
-    """The campaign's map frame and the area of interest in it (UTM metres)."""
+    """The campaign's map frame and the area of interest in it (UTM metres).
+
+    Attributes:
+        map_frame: the campaign's UTM frame.
+        bounds: the area of interest ``(xmin, ymin, xmax, ymax)`` in the UTM CRS.
+        first_time: time of the first pose (UNIX seconds; small values: a relative clock).
+        path_lonlat: up to :data:`MAX_PATH_POINTS` WGS84 ``(lon, lat)`` points along the flights
+            (what a layer must cover).
+    """
 
     map_frame: MapFrame
     bounds: tuple[float, float, float, float]
     first_time: float
+    path_lonlat: tuple[tuple[float, float], ...] = ()
 
     @property
     def crs(self) -> str:
         """The campaign's UTM CRS."""
         return self.map_frame.crs
+
+    @property
+    def flight_date(self) -> date | None:
+        """UTC date of the first pose.
+
+        ``None`` when pose times are not absolute (a relative clock, e.g. seconds since boot);
+        providers then take their newest data.
+        """
+        if self.first_time < 10 * 365 * 86400:
+            return None
+        return datetime.fromtimestamp(self.first_time, UTC).date()
+
+    def request(self, kind: LayerKind, grid: GridSpec) -> LayerRequest:
+        """The request of one layer over ``grid`` for this site's flights.
+
+        No date window is set: each provider's date semantics (configured ``dates:`` first, then
+        the collection's own rule around :attr:`flight_date`) decide, see docs/acquisition.md.
+        """
+        return LayerRequest(
+            kind=kind, grid=grid, flight_date=self.flight_date, must_cover=self.path_lonlat
+        )
 
 
 def campaign_map_frame(campaign: Campaign) -> MapFrame:
@@ -74,7 +104,9 @@ def area_of_interest(campaign: Campaign, map_frame: MapFrame | None = None) -> S
     reach = math.hypot(terrain.forward_m, terrain.lateral_m / 2.0)
     bounds = (e.min() - reach, n.min() - reach, e.max() + reach, n.max() + reach)
     first_time = min(float(t.poses.t[0]) for t in campaign.trajectories)
-    return SiteFrame(frame, tuple(float(b) for b in bounds), first_time)
+    step = max(1, len(lat) // MAX_PATH_POINTS)
+    path = tuple((float(x), float(y)) for x, y in zip(lon[::step], lat[::step], strict=True))
+    return SiteFrame(frame, tuple(float(b) for b in bounds), first_time, path)
 
 
 def open_layer(campaign: Campaign, kind: LayerKind, cfg: SourceConfig) -> RasterSource:
@@ -141,16 +173,6 @@ def layer_grid(
     return GridSpec(site.crs, (xmin, ymin, xmax, ymax), float(resolution))
 
 
-def default_date_window(first_time: float) -> tuple[date, date]:
-    """Half a year either side of the first pose time (UNIX seconds; small values: today)."""
-    if first_time < 10 * 365 * 86400:  # not an absolute time: take a recent window
-        centre = datetime.now(UTC).date()
-    else:
-        centre = datetime.fromtimestamp(first_time, UTC).date()
-    span = timedelta(days=DEFAULT_DATE_WINDOW_DAYS)
-    return centre - span, centre + span
-
-
 def read_layer(campaign: Campaign, site: SiteFrame, kind: LayerKind) -> GeoRaster:
     """Read one layer of ``campaign.yaml``'s ``sources`` onto its grid on the UTM CRS."""
     cfg = getattr(campaign.config.sources, kind)
@@ -158,8 +180,7 @@ def read_layer(campaign: Campaign, site: SiteFrame, kind: LayerKind) -> GeoRaste
         raise CampaignError(f"campaign.yaml has no sources.{kind}")
     source = open_layer(campaign, kind, cfg)
     grid = layer_grid(site, kind, cfg, source)
-    request = LayerRequest(kind=kind, grid=grid, date_window=default_date_window(site.first_time))
-    raster = source.read(request)
+    raster = source.read(site.request(kind, grid))
     if kind == "landcover":
         if raster.scheme is None:
             raster.scheme = cfg.scheme
@@ -264,8 +285,7 @@ def imagery_request(campaign: Campaign, site: SiteFrame) -> tuple[RasterSource, 
         math.ceil((n.max() + margin) / res) * res,
     )
     grid = GridSpec(site.crs, bounds, float(res))
-    request = LayerRequest("imagery", grid, date_window=default_date_window(site.first_time))
-    return source, request
+    return source, site.request("imagery", grid)
 
 
 def refinement_plan(campaign: Campaign, site: SiteFrame | None = None) -> RefinementPlan | None:
@@ -348,9 +368,7 @@ def terrain_key(campaign: Campaign, site: SiteFrame) -> str:
         cfg = getattr(campaign.config.sources, kind)
         source = open_layer(campaign, kind, cfg)
         grid = layer_grid(site, kind, cfg, source)
-        request = LayerRequest(
-            kind=kind, grid=grid, date_window=default_date_window(site.first_time)
-        )
+        request = site.request(kind, grid)
         parts.append(f"{kind}:{source.cache_key(request)}:{grid}:{cfg.scheme}")
     plan = refinement_plan(campaign, site)
     if plan is not None:
@@ -363,8 +381,7 @@ def _read_detail(path, site: SiteFrame) -> GeoRaster:
     cfg = SourceConfig(provider="local", path=str(path), scheme=CRF_SCHEME)
     source = LocalSource(str(path), scheme=CRF_SCHEME)
     grid = layer_grid(site, "landcover", cfg, source)
-    window = default_date_window(site.first_time)
-    raster = source.read(LayerRequest(kind="landcover", grid=grid, date_window=window))
+    raster = source.read(site.request("landcover", grid))
     raster.scheme = CRF_SCHEME
     return raster
 

@@ -9,7 +9,6 @@ from autoseg.config import CampaignError
 from autoseg.site import (
     area_of_interest,
     campaign_map_frame,
-    default_date_window,
     layer_grid,
     load_prepared_terrain,
     open_layer,
@@ -77,6 +76,22 @@ def test_raster_outside_the_site_is_a_clear_error(tiny_campaign, tmp_path):
         prepare_terrain(camp, tmp_path / "cache")
 
 
-def test_default_date_window():
-    start, end = default_date_window(1_717_200_000.0)  # 2024-06-01
-    assert (end - start).days == 364 and start.year == 2023 and end.year == 2024
+def test_site_request_carries_flight_date_and_path_but_no_window(tiny_campaign):
+    from datetime import date
+
+    from autoseg.site import MAX_PATH_POINTS, SiteFrame
+    from autoseg.sources.base import GridSpec
+
+    camp = load_campaign(tiny_campaign)
+    site = area_of_interest(camp)
+    poses = camp.trajectories[0].poses
+    assert 0 < len(site.path_lonlat) <= MAX_PATH_POINTS + len(camp.trajectories)
+    assert site.path_lonlat[0] == (float(poses.lon[0]), float(poses.lat[0]))
+    grid = GridSpec(site.crs, site.bounds, 10.0)
+    req = site.request("elevation", grid)
+    assert req.date_window is None  # each provider's date rule decides (issue: +-182 d for all)
+    assert req.must_cover == site.path_lonlat
+    # absolute pose times give the flight's UTC date; a relative clock gives none
+    frame = site.map_frame
+    assert SiteFrame(frame, site.bounds, 1_717_200_000.0).flight_date == date(2024, 6, 1)
+    assert SiteFrame(frame, site.bounds, 12.5).flight_date is None

@@ -45,12 +45,38 @@ class GridSpec:
 
 @dataclass(frozen=True)
 class LayerRequest:
-    """One layer wanted over one grid, optionally within a date window."""
+    """One layer wanted over one grid.
+
+    Attributes:
+        kind: the layer.
+        grid: the grid the answer must be on.
+        date_window: an explicit ``[start, end]`` window the caller insists on (``None``: the
+            provider's own date semantics decide, see ``docs/acquisition.md``).
+        options: provider-specific request options (``gsd``, ``resampling``, ``bands``).
+        flight_date: the date of the flight (first pose), from which a provider picks the
+            product year nearest the flight, the nearest imagery, or its default window.
+        must_cover: WGS84 ``(lon, lat)`` points (the flight path) that some item must cover;
+            a search whose items all miss them is an error before any pixel is read.
+    """
 
     kind: LayerKind
     grid: GridSpec
     date_window: tuple[date, date] | None = None
     options: dict = field(default_factory=dict)
+    flight_date: date | None = None
+    must_cover: tuple[tuple[float, float], ...] = ()
+
+
+#: Half-width of the default acquisition window of per-scene products (Dynamic World).
+DEFAULT_WINDOW_DAYS = 182
+
+
+def window_around(day: date, days: int = DEFAULT_WINDOW_DAYS) -> tuple[date, date]:
+    """``[day - days, day + days]``: the default window of a per-scene product around a flight."""
+    from datetime import timedelta
+
+    span = timedelta(days=days)
+    return day - span, day + span
 
 
 @dataclass

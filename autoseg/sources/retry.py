@@ -58,14 +58,21 @@ class Where:
     crs: str | None = None
     dates: tuple[str, str] | None = None
     url: str | None = None
+    asset: str | None = None
+    #: how dates were chosen when no window was searched (e.g. "any date, finest first")
+    date_rule: str | None = None
 
     def __str__(self) -> str:
         parts = [f"{self.provider} collection {self.collection!r}"]
+        if self.asset:
+            parts.append(f"asset {self.asset!r}")
         if self.bbox is not None:
             b = ", ".join(f"{v:.6g}" for v in self.bbox)
             parts.append(f"area [{b}]" + (f" ({self.crs})" if self.crs else ""))
         if self.dates is not None:
             parts.append(f"dates {self.dates[0]}..{self.dates[1]}")
+        elif self.date_rule:
+            parts.append(f"dates: {self.date_rule}")
         if self.url:
             parts.append(f"at {self.url}")
         return ", ".join(parts)

@@ -2,16 +2,23 @@
 
 One read is:
 
-1. **search** (pystac-client) the collection over the grid's bounds in WGS84 (densified edges) and
-   the date window (items whose time range intersects it), optionally ``gsd``-filtered
-   (``3dep-seamless`` holds 10 m and 30 m tiles);
+0. **check the collection** (``/collections/{id}``): it exists, it declares the asset; its
+   ``item_assets`` / ``summaries`` give nodata and band counts the items may leave out;
+1. **search** (pystac-client) the collection over the grid's bounds in WGS84 (densified edges),
+   with a date filter only when one is configured (``dates:``), then filter by ``gsd`` on the
+   client (``3dep-seamless`` holds 10 m and 30 m tiles; items state their size as ``gsd``,
+   ``raster:bands`` ``spatial_resolution`` or ``proj:transform``) and apply the collection's
+   **date rule** (:data:`DateRule`: elevation at any date, the finest then newest first; annual
+   land cover: the product year nearest the flight; imagery: nearest the flight first); every
+   item must name its CRS (or carry one in its file) and some item must cover the flight path;
 2. **sign** each asset href just before GDAL opens it (odc-stac's ``patch_url``), with a SAS token
    from the token endpoint (Planetary Computer's ``/api/sas/v1/token/{account}/{container}``),
    cached until a minute before it expires, as ``planetary_computer.sign`` does;
 3. **load lazily** with odc-stac onto exactly the requested :class:`~autoseg.sources.base.GridSpec`
    (Dask chunks; each item is warped from its own CRS, so tiles across a UTM zone boundary
    mosaic correctly; nearest for land cover, cubic for elevation, bilinear for imagery);
-   the newest item wins where items overlap, nodata stays nodata;
+   the first item of the date rule's order wins where items overlap, nodata stays nodata;
+   a multi-band asset is read band by band (``raster:bands``, else ``eo:bands``: NAIP);
 4. **compute window by window**, each window under the retry layer, straight into the on-disk
    COG cache (or into memory when no cache is given), counting the pixels with data.
 
@@ -28,6 +35,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, date, datetime
+from typing import Literal
 from urllib.parse import urlparse
 
 import numpy as np
@@ -52,9 +60,26 @@ LANDCOVER_NODATA = 255
 RESAMPLING: dict[str, str] = {"landcover": "nearest", "elevation": "cubic", "imagery": "bilinear"}
 
 
+#: How a collection's items are chosen in time (see docs/acquisition.md, "Dates"):
+#:
+#: - ``any``: no date filter; the finest resolution wins where items overlap, then the newest
+#:   (elevation: a DEM is dated by its source survey, not by the flight);
+#: - ``product-year``: the product year nearest the flight date (ties: the later year), only
+#:   that year's items (annual land cover products);
+#: - ``nearest``: items nearest the flight date win where they overlap (imagery).
+#:
+#: A configured ``dates: [start, end]`` (or a request's explicit window) is always honoured as a
+#: search filter, and the rule then orders what it finds.
+DateRule = Literal["any", "product-year", "nearest"]
+
+
 @dataclass(frozen=True)
 class CollectionInfo:
-    """How autoseg reads one Planetary Computer collection."""
+    """How autoseg reads one Planetary Computer collection.
+
+    ``nodata`` is the fallback when neither the items nor the collection JSON declare one
+    (``raster:bands``); it matches the published templates (see tests/data/stac).
+    """
 
     kind: LayerKind
     asset: str
@@ -62,18 +87,97 @@ class CollectionInfo:
     nodata: float | int | None = None
     gsd: tuple[float, ...] = ()
     bands: tuple[str, ...] = ()
+    dates: DateRule = "nearest"
 
 
-#: Collections and assets as Planetary Computer names them.
+#: Collections and assets as Planetary Computer names them (checked against the published
+#: collection templates vendored under tests/data/stac/).
 COLLECTIONS: dict[str, CollectionInfo] = {
-    "io-lulc-annual-v02": CollectionInfo("landcover", "data", "io-lulc", 0),
-    "esa-worldcover": CollectionInfo("landcover", "map", "esa-worldcover", 0),
-    "chesapeake-lc-7": CollectionInfo("landcover", "data", "chesapeake-7", 0),
-    "3dep-seamless": CollectionInfo("elevation", "data", None, None, gsd=(10.0, 30.0)),
-    "3dep-lidar-dsm": CollectionInfo("elevation", "data", None, None),
-    "3dep-lidar-dtm": CollectionInfo("elevation", "data", None, None),
-    "naip": CollectionInfo("imagery", "image", None, 0, bands=("red", "green", "blue", "nir")),
+    "io-lulc-annual-v02": CollectionInfo("landcover", "data", "io-lulc", 0, dates="product-year"),
+    "esa-worldcover": CollectionInfo("landcover", "map", "esa-worldcover", 0, dates="product-year"),
+    "chesapeake-lc-7": CollectionInfo(
+        "landcover", "data", "chesapeake-7", 15, dates="product-year"
+    ),
+    "chesapeake-lc-13": CollectionInfo(
+        "landcover", "data", "chesapeake-13", 0, dates="product-year"
+    ),
+    "3dep-seamless": CollectionInfo("elevation", "data", gsd=(10.0, 30.0), dates="any"),
+    "3dep-lidar-dsm": CollectionInfo("elevation", "data", gsd=(2.0,), dates="any"),
+    "3dep-lidar-dtm": CollectionInfo("elevation", "data", gsd=(2.0,), dates="any"),
+    "naip": CollectionInfo(
+        "imagery", "image", None, 0, bands=("red", "green", "blue", "nir"), dates="nearest"
+    ),
 }
+
+#: Item properties / asset fields that give an item's CRS (STAC projection extension 1.x / 2.x).
+PROJ_KEYS = ("proj:epsg", "proj:code", "proj:wkt2", "proj:projjson")
+
+
+def item_time(item) -> datetime | None:
+    """The item's time: ``datetime``, else the middle of ``start_datetime``..``end_datetime``."""
+    p = item.properties
+    if p.get("datetime"):
+        return _parse_time(p["datetime"])
+    start, end = p.get("start_datetime"), p.get("end_datetime")
+    if start and end:
+        a, b = _parse_time(start), _parse_time(end)
+        return a + (b - a) / 2
+    return _parse_time(start or end) if (start or end) else None
+
+
+def product_year(item) -> int | None:
+    """The product year of an annual product's item: the year its time range starts."""
+    p = item.properties
+    t = _parse_time(p["start_datetime"]) if p.get("start_datetime") else item_time(item)
+    return t.year if t is not None else None
+
+
+def _parse_time(text: str) -> datetime:
+    t = datetime.fromisoformat(str(text).replace("Z", "+00:00"))
+    return t if t.tzinfo else t.replace(tzinfo=UTC)
+
+
+def item_resolution_m(item, asset: str) -> float | None:
+    """Pixel size of an item's asset in metres (``None`` when the metadata says nothing).
+
+    ``gsd``, else ``raster:bands``' ``spatial_resolution``, else ``proj:transform`` (degrees
+    taken as 111.32 km at the equator times the cosine of the item's latitude).
+    """
+    p = item.properties
+    a = item.assets[asset].extra_fields if asset in item.assets else {}
+    if p.get("gsd") is not None:
+        return float(p["gsd"])
+    if a.get("gsd") is not None:
+        return float(a["gsd"])
+    for bands in (a.get("raster:bands"), p.get("raster:bands")):
+        if bands and bands[0].get("spatial_resolution") is not None:
+            return float(bands[0]["spatial_resolution"])
+    tr = a.get("proj:transform") or p.get("proj:transform")
+    if tr:
+        size = abs(float(tr[0]))
+        epsg = a.get("proj:epsg") or p.get("proj:epsg")
+        if size < 0.1 and epsg in (4326, 4269, 4258, 4617, 6318):  # degrees
+            lat = 0.5 * (item.bbox[1] + item.bbox[3]) if item.bbox else 0.0
+            return size * 111_320.0 * max(0.01, np.cos(np.radians(lat)))
+        return size
+    return None
+
+
+def asset_band_count(fields: dict) -> int | None:
+    """Bands an asset declares (``None`` when it does not say).
+
+    ``raster:bands``, else ``eo:bands`` (NAIP's items carry only ``eo:bands``).
+    """
+    for key in ("raster:bands", "eo:bands"):
+        if fields.get(key):
+            return len(fields[key])
+    return None
+
+
+def has_crs_metadata(item, asset: str) -> bool:
+    """Whether the item (or its asset) names its CRS with the projection extension."""
+    a = item.assets[asset].extra_fields if asset in item.assets else {}
+    return any(item.properties.get(k) or a.get(k) for k in PROJ_KEYS)
 
 
 def clear_gdal_http_cache() -> bool:
@@ -191,9 +295,27 @@ class SasSigner:
         return self._token(*ac).sign(href).href  # type: ignore[attr-defined]
 
 
-def _item_sort_key(item) -> str:
-    p = item.properties
-    return str(p.get("end_datetime") or p.get("datetime") or p.get("start_datetime") or "")
+def _same_size(size: float | None, gsd: float, item) -> bool:
+    """Whether an item's pixel size matches the wanted ``gsd`` (within 10 %)."""
+    if size is None:
+        log.warning("item %s states no resolution; kept for gsd %g", item.id, gsd)
+        return True
+    return abs(size - gsd) <= 0.1 * gsd
+
+
+def _with_raster_bands(item, asset: str, n_bands: int, nodata):
+    """A copy of ``item`` whose multi-band asset lists one ``raster:bands`` entry per band.
+
+    odc-stac needs them to address the bands of an asset that declares only ``eo:bands``;
+    nothing else changes.
+    """
+    fields = item.assets[asset].extra_fields
+    if len(fields.get("raster:bands") or []) == n_bands:
+        return item
+    item = item.clone()
+    band = {} if nodata is None else {"nodata": nodata}
+    item.assets[asset].extra_fields["raster:bands"] = [dict(band) for _ in range(n_bands)]
+    return item
 
 
 class PlanetaryComputerSource:
@@ -208,8 +330,10 @@ class PlanetaryComputerSource:
         scheme: class scheme of land cover ids (default from :data:`COLLECTIONS`).
         gsd: keep items whose ``gsd`` property equals this (``3dep-seamless``: 10 or 30; default
             10 when the grid is finer than 30 m, else 30).
-        nodata: the product's nodata value (default: the item's ``raster:bands``, else the table).
-        dates: date window used when the request has none.
+        nodata: the product's nodata value (default: the item's ``raster:bands``, else the
+            collection's ``item_assets`` / ``summaries``, else the table).
+        dates: ``[start, end]`` search filter, always honoured (a request's explicit window
+            wins over it); without it the collection's date rule alone chooses items.
         sign: signing mode of :class:`SasSigner`; sas_url: its endpoint.
         chunk: window size in pixels computed at a time.
         concurrency: windows computed at once.
@@ -266,14 +390,38 @@ class PlanetaryComputerSource:
         self.cache = cache
         self.max_items = max_items
         self.last_items: list[str] = []
+        #: fraction of the flight path the last search's items cover (``None``: not checked)
+        self.path_coverage: float | None = None
+        self._collection: dict | None = None
 
     # -- request bookkeeping
     def _dates(self, request: LayerRequest) -> tuple[date, date] | None:
+        """The search's date filter.
+
+        The request's explicit window, else the configured ``dates:``; ``None``: no filter,
+        the collection's date rule alone chooses.
+        """
         return request.date_window or self.dates
+
+    def date_rule(self, request: LayerRequest) -> str:
+        """The collection's date rule for this request, in words (error messages, run record)."""
+        fd = request.flight_date
+        rule = self.info.dates
+        if rule == "any":
+            return "any date (no date filter), the finest then the newest item wins"
+        if rule == "product-year":
+            return f"the product year nearest {fd}" if fd else "the newest product year"
+        return f"items nearest {fd} win" if fd else "the newest items win"
+
+    def _flight_key(self, request: LayerRequest) -> str | None:
+        fd = request.flight_date
+        if self.info.dates == "any" or fd is None:
+            return None
+        return str(fd.year) if self.info.dates == "product-year" else fd.isoformat()
 
     def _gsd(self, request: LayerRequest) -> float | None:
         gsd = request.options.get("gsd", self.gsd)
-        if gsd is None and self.info.gsd:
+        if gsd is None and len(self.info.gsd) > 1:
             gsd = (
                 min(self.info.gsd)
                 if request.grid.resolution < max(self.info.gsd)
@@ -290,6 +438,8 @@ class PlanetaryComputerSource:
             "WGS84 lon/lat",
             (d[0].isoformat(), d[1].isoformat()) if d else None,
             self.url,
+            asset=self.asset,
+            date_rule=None if d else self.date_rule(request),
         )
 
     def cache_parts(self, request: LayerRequest) -> CacheKey:
@@ -305,21 +455,76 @@ class PlanetaryComputerSource:
             kind=request.kind,
             bands=request.options.get("bands"),
             scheme=self.scheme,
+            date_rule=self.info.dates,
+            flight=self._flight_key(request),
         )
 
     def cache_key(self, request: LayerRequest) -> str:
         """A stable string identifying the request's result."""
         return str(self.cache_parts(request))
 
+    # -- 0. the collection
+    def collection_json(self) -> dict:
+        """The collection's JSON from the API (fetched once per source).
+
+        A missing collection is a :class:`PermanentAcquisitionError` naming the collections
+        the API has.
+        """
+        if self._collection is not None:
+            return self._collection
+        import requests
+
+        url = f"{self.url}/collections/{self.collection}"
+        where = Where(self.name, self.collection, url=self.url, asset=self.asset)
+
+        def fetch() -> dict:
+            r = requests.get(url, timeout=self.timeout_s)
+            if r.status_code == 404:
+                have = requests.get(f"{self.url}/collections", timeout=self.timeout_s)
+                if have.status_code != 200:
+                    raise PermanentAcquisitionError(
+                        f"{where}: no STAC API at {self.url} (HTTP 404 for the collection, "
+                        f"HTTP {have.status_code} for /collections): check `url:`"
+                    )
+                ids = sorted(c["id"] for c in have.json().get("collections", []))
+                raise PermanentAcquisitionError(
+                    f"{where}: the API has no collection {self.collection!r} (HTTP 404); it has "
+                    f"{ids[:40]}{' ...' if len(ids) > 40 else ''}: fix `collection:`"
+                )
+            r.raise_for_status()
+            return r.json()
+
+        self._collection = call_with_retry(fetch, where, self.retry, what="collection request")
+        return self._collection
+
+    def _collection_asset(self) -> dict:
+        """The collection's ``item_assets`` entry of our asset (``{}`` when not declared)."""
+        return (self.collection_json().get("item_assets") or {}).get(self.asset) or {}
+
     # -- 1. search
     def search(self, request: LayerRequest) -> list:
-        """STAC items over the request's area and dates, newest first."""
+        """STAC items over the request's area, filtered and ordered by the date rule.
+
+        The first item wins where items overlap (the mosaic order of :meth:`lazy`).
+
+        Raises:
+            PermanentAcquisitionError: the collection or the asset does not exist, or an
+                item has no CRS.
+            NoCoverageError: no item over the area (and dates, gsd), or none covers the flight.
+        """
         from pystac_client import Client
         from pystac_client.stac_api_io import StacApiIO
 
         where = self._where(request)
         dates = self._dates(request)
         gsd = self._gsd(request)
+        coll = self.collection_json()
+        declared = coll.get("item_assets") or {}
+        if declared and self.asset not in declared:
+            raise PermanentAcquisitionError(
+                f"{where}: the collection has no asset {self.asset!r} (its items have "
+                f"{sorted(declared)}): set `asset:` to one of those"
+            )
 
         def run() -> list:
             io = StacApiIO(timeout=self.timeout_s, max_retries=0)
@@ -329,8 +534,6 @@ class PlanetaryComputerSource:
                 kw["datetime"] = (
                     f"{dates[0].isoformat()}T00:00:00Z/{dates[1].isoformat()}T23:59:59Z"
                 )
-            if gsd is not None:
-                kw["query"] = {"gsd": {"eq": gsd}}
             s = client.search(
                 collections=[self.collection],
                 bbox=where.bbox,
@@ -340,13 +543,24 @@ class PlanetaryComputerSource:
             )
             return list(s.items())
 
-        items = call_with_retry(run, where, self.retry, what="STAC search")
+        found = call_with_retry(run, where, self.retry, what="STAC search")
+        items = found
+        if gsd is not None:  # client-side: not every item carries a `gsd` property
+            items = [it for it in found if _same_size(item_resolution_m(it, self.asset), gsd, it)]
         if not items:
+            extent = coll.get("extent") or {}
+            interval = ((extent.get("temporal") or {}).get("interval") or [[None, None]])[0]
+            hint = (
+                "widen `dates:` or drop it"
+                if dates
+                else "check that the collection covers this area (its extent: "
+                f"{((extent.get('spatial') or {}).get('bbox') or [None])[0]}, "
+                f"{interval[0]}..{interval[1]}) or use another provider"
+            )
             raise NoCoverageError(
                 f"no items for {where}"
-                + (f" with gsd {gsd:g}" if gsd is not None else "")
-                + ": widen the date window (`dates:`), check the collection name, or use another "
-                "provider for this area",
+                + (f" with gsd {gsd:g} (found {len(found)} at other gsd)" if gsd else "")
+                + f": {hint}",
                 0.0,
             )
         missing = [it.id for it in items if self.asset not in it.assets]
@@ -355,17 +569,119 @@ class PlanetaryComputerSource:
                 f"items {missing[:5]} of {where} have no asset {self.asset!r} "
                 f"(they have {sorted(items[0].assets)}): set `asset:` to one of those"
             )
-        items.sort(key=_item_sort_key, reverse=True)
+        items = self._order(items, request)
+        self._check_crs(items, where)
+        self._check_path(items, request, where)
         return items
+
+    def _order(self, items: list, request: LayerRequest) -> list:
+        """Items filtered / ordered by the collection's date rule (first wins on overlaps)."""
+        fd = request.flight_date
+        flight = datetime(fd.year, fd.month, fd.day, 12, tzinfo=UTC) if fd else None
+        far = datetime(1, 1, 1, tzinfo=UTC)
+
+        def newest(it) -> float:
+            return -(item_time(it) or far).timestamp()
+
+        rule = self.info.dates
+        if rule == "any":
+            return sorted(
+                items, key=lambda it: (item_resolution_m(it, self.asset) or 1e9, newest(it))
+            )
+        if rule == "product-year":
+            years = {product_year(it) for it in items} - {None}
+            if years:
+                target = fd.year if fd else max(years)
+                year = min(years, key=lambda y: (abs(y - target), -y))
+                items = [it for it in items if product_year(it) == year]
+            return sorted(items, key=newest)
+        if flight is None:
+            return sorted(items, key=newest)
+        return sorted(
+            items,
+            key=lambda it: (abs(((item_time(it) or far) - flight).total_seconds()), newest(it)),
+        )
+
+    def _check_crs(self, items: list, where: Where) -> None:
+        """Items without projection metadata must have a CRS in their file, else fail now."""
+        import rasterio
+
+        for it in items:
+            if has_crs_metadata(it, self.asset):
+                continue
+            href = self.signer(it.assets[self.asset].href)
+            try:
+                with rasterio.open(href) as ds:
+                    crs = ds.crs
+            except rasterio.errors.RasterioIOError:
+                crs = None
+            if crs is None:
+                raise PermanentAcquisitionError(
+                    f"item {it.id!r} of {where} has no CRS: no {'/'.join(PROJ_KEYS)} in its "
+                    f"metadata and none in its {self.asset!r} file; the catalog's item is broken: "
+                    "report it to the catalog, or use another collection"
+                )
+
+    def _check_path(self, items: list, request: LayerRequest, where: Where) -> None:
+        """Some item must cover the flight path (``request.must_cover``), else fail now."""
+        if not request.must_cover:
+            self.path_coverage = None
+            return
+        import shapely
+        from shapely.geometry import shape
+
+        geoms = [shape(it.geometry) for it in items if it.geometry]
+        pts = shapely.points(np.asarray(request.must_cover, float))
+        if not geoms:
+            self.path_coverage = None
+            return
+        union = shapely.union_all(geoms)
+        inside = shapely.covers(union, pts)
+        self.path_coverage = float(inside.mean())
+        if not inside.any():
+            lon, lat = np.asarray(request.must_cover, float).T
+            raise NoCoverageError(
+                f"{where}: {len(items)} item(s) found ({[it.id for it in items[:5]]}) but none "
+                f"covers the flight path (lon {lon.min():.5f}..{lon.max():.5f}, lat "
+                f"{lat.min():.5f}..{lat.max():.5f}): use a collection that covers the site",
+                0.0,
+            )
+        if not inside.all():
+            log.warning(
+                "%s: items cover %.0f%% of the flight path", where, 100 * self.path_coverage
+            )
 
     # -- 2./3. lazy load
     def _src_nodata(self, items) -> float | int | None:
+        """The product's nodata value.
+
+        Configured, else the item's ``raster:bands``, else the collection's ``item_assets`` /
+        ``summaries`` ``raster:bands``, else :data:`COLLECTIONS`.
+        """
         if self.nodata is not None:
             return self.nodata
-        bands = items[0].assets[self.asset].extra_fields.get("raster:bands") or []
-        if bands and bands[0].get("nodata") is not None:
-            return bands[0]["nodata"]
+        coll = self.collection_json()
+        summaries = (coll.get("summaries") or {}).get("raster:bands") or []
+        for bands in (
+            items[0].assets[self.asset].extra_fields.get("raster:bands"),
+            self._collection_asset().get("raster:bands"),
+            summaries,
+        ):
+            if bands and bands[0].get("nodata") is not None:
+                return bands[0]["nodata"]
         return self.info.nodata
+
+    def band_count(self, items) -> int:
+        """Bands of the asset.
+
+        The item's ``raster:bands`` / ``eo:bands``, else the collection's ``item_assets``,
+        else 1.
+        """
+        return (
+            asset_band_count(items[0].assets[self.asset].extra_fields)
+            or asset_band_count(self._collection_asset())
+            or 1
+        )
 
     def lazy(self, request: LayerRequest, items: list):
         """A Dask-backed ``(bands, rows, cols)`` DataArray of the items on ``request.grid``."""
@@ -376,9 +692,11 @@ class PlanetaryComputerSource:
         rows, cols = grid.shape
         gbox = GeoBox((rows, cols), grid.transform, grid.crs)
         src_nodata = self._src_nodata(items)
+        n_bands = self.band_count(items)
+        if n_bands > 1:
+            items = [_with_raster_bands(it, self.asset, n_bands, src_nodata) for it in items]
         # a multi-band asset (NAIP's `image`: R, G, B, NIR) is addressed band by band in odc-stac,
         # which then takes each band's nodata from the item's raster:bands
-        n_bands = len(items[0].assets[self.asset].extra_fields.get("raster:bands") or [None])
         names = (
             [self.asset] if n_bands == 1 else [f"{self.asset}.{i}" for i in range(1, n_bands + 1)]
         )
@@ -442,8 +760,19 @@ class PlanetaryComputerSource:
             "url": self.url,
             "items": self.last_items[:200],
             "dates": list(where.dates or []),
+            "date_rule": self.date_rule(request),
+            "flight_date": request.flight_date.isoformat() if request.flight_date else None,
+            "item_dates": {
+                it.id: (t.date().isoformat() if (t := item_time(it)) else None)
+                for it in items[:200]
+            },
+            "path_coverage": self.path_coverage,
+            "nodata": da.attrs.get("src_nodata"),
+            "bands": nb,
             "acquired": datetime.now(UTC).isoformat(timespec="seconds"),
         }
+        if self.info.dates == "product-year":
+            provenance["product_year"] = product_year(items[0])
         band_names = (
             tuple(self.info.bands)
             if request.kind == "imagery" and len(self.info.bands) == nb

@@ -172,8 +172,13 @@ def test_404_api_fails_at_once(stack):
     src = PlanetaryComputerSource(LULC, url=stack.api_url + "/no/such/api", retry=FAST, timeout_s=5)
     with pytest.raises(PermanentAcquisitionError, match="HTTP 404") as e:
         src.read(LayerRequest("landcover", seam_grid(stack), Y2023))
-    assert LULC in str(e.value)
-    assert len(stack.proxy.requests()) == 1
+    assert LULC in str(e.value) and "check `url:`" in str(e.value)
+    # the collection, then the API's collection list to tell a wrong id from a wrong root;
+    # neither is retried
+    assert [p for _, p, _ in stack.proxy.requests()] == [
+        "/no/such/api/collections/" + LULC,
+        "/no/such/api/collections",
+    ]
 
 
 def test_unsigned_asset_is_403_and_fails_at_once(stack):
