@@ -8,9 +8,13 @@ request parameters, NPY decoding) is the real library.
 
 from __future__ import annotations
 
+import http.server
 import io
 import json
+import logging
+import socket
 import threading
+import time
 from datetime import date
 
 import ee
@@ -27,8 +31,10 @@ from autoseg.sources.earthengine import (
     EarthEngineAuthError,
     EarthEngineSource,
     plan_tiles,
+    resolve_credentials,
+    stored_credentials_path,
 )
-from autoseg.sources.retry import RetryPolicy
+from autoseg.sources.retry import RetryPolicy, TransientAcquisitionError
 
 GRID = GridSpec("EPSG:32633", (360000.0, 5330000.0, 362500.0, 5331500.0), 10.0)  # 150 x 250 px
 WINDOW = (date(2023, 6, 1), date(2023, 8, 31))
@@ -189,41 +195,328 @@ def test_cached_second_read_makes_no_request(local_ee, tmp_path):
     assert b.band_names == PROB_BANDS and b.scheme == "dynamic-world"
 
 
+# -- credentials: ee's own resolution order, real files, no network ------------------------------
+
+
+class _Local(http.server.ThreadingHTTPServer):
+    """A 127.0.0.1 server standing in for Google's token endpoint and the metadata server."""
+
+    def __init__(self):
+        super().__init__(("127.0.0.1", 0), _LocalHandler)
+        self.hits: list[str] = []
+        self.thread = threading.Thread(target=self.serve_forever, daemon=True)
+        self.thread.start()
+
+    @property
+    def host(self) -> str:
+        return f"127.0.0.1:{self.server_address[1]}"
+
+
+class _LocalHandler(http.server.BaseHTTPRequestHandler):
+    def log_message(self, *args):
+        pass
+
+    def _send(self, status, body, content_type="application/json"):
+        data = body.encode()
+        self.send_response(status)
+        self.send_header("Content-Type", content_type)
+        self.send_header("Metadata-Flavor", "Google")
+        self.send_header("Content-Length", str(len(data)))
+        self.end_headers()
+        self.wfile.write(data)
+
+    def do_GET(self):  # noqa: N802 - http.server's name
+        self.server.hits.append(self.path)
+        if self.path.startswith("/computeMetadata/v1/project/project-id"):
+            self._send(200, "metadata-project", "application/text")
+        else:  # the metadata server's ping
+            self._send(200, "", "application/text")
+
+    def do_POST(self):  # noqa: N802 - the token endpoint refuses every grant
+        self.rfile.read(int(self.headers.get("Content-Length", 0)))
+        self.server.hits.append(self.path)
+        self._send(
+            400,
+            json.dumps({"error": "invalid_grant", "error_description": "Invalid JWT Signature."}),
+        )
+
+
 @pytest.fixture()
-def no_ee(monkeypatch, tmp_path):
-    ee.Reset()
-    for v in ("EE_SERVICE_ACCOUNT_KEY", "GOOGLE_APPLICATION_CREDENTIALS"):
+def local_server():
+    srv = _Local()
+    yield srv
+    srv.shutdown()
+    srv.server_close()
+
+
+@pytest.fixture()
+def auth_env(monkeypatch, tmp_path):
+    """No credentials anywhere: HOME and gcloud's config in tmp_path, the metadata server on a
+    closed local port (refused at once, so ADC never waits on 169.254.169.254)."""
+    from google.auth.compute_engine import _metadata
+
+    for v in (
+        "EE_SERVICE_ACCOUNT_KEY",
+        "GOOGLE_APPLICATION_CREDENTIALS",
+        "EE_PROJECT",
+        "GOOGLE_CLOUD_PROJECT",
+        "GCLOUD_PROJECT",
+        "EE_CREDENTIALS_PATH",
+    ):
         monkeypatch.delenv(v, raising=False)
-    monkeypatch.setenv("EE_CREDENTIALS_PATH", str(tmp_path / "nope"))
-    yield
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.setenv("CLOUDSDK_CONFIG", str(tmp_path / "gcloud"))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        closed = f"127.0.0.1:{s.getsockname()[1]}"
+    monkeypatch.setenv("GCE_METADATA_IP", closed)  # read by google.auth at each ping
+    # google.auth reads these two at import time; point them here too (a GCE-hosted CI machine
+    # would otherwise be detected by its DMI product name)
+    monkeypatch.setattr(_metadata, "_GCE_METADATA_HOST", closed)
+    monkeypatch.setattr(_metadata, "_GCE_PRODUCT_NAME_FILE", str(tmp_path / "no_dmi"))
+    ee.Reset()
+    yield home
     ee.Reset()
 
 
-def test_missing_credentials_say_how_to_authenticate(no_ee):
-    with pytest.raises(EarthEngineAuthError, match="earthengine authenticate"):
-        EarthEngineSource().read(LayerRequest("landcover", GRID, WINDOW))
+@pytest.fixture()
+def ee_offline(monkeypatch, auth_env):
+    """``ee.Initialize`` runs for real but builds no Cloud API resource and loads the wheel's
+    algorithm table: what it was handed stays in ``ee.data._get_state()``."""
+    monkeypatch.setattr(ee.data, "_install_cloud_api_resource", lambda: None)
+    monkeypatch.setattr(ee.data, "getAlgorithms", ee.apitestcase.GetAlgorithms)
+    return auth_env
 
 
-def test_bad_key_file_errors_never_show_the_key(no_ee, tmp_path):
-    with pytest.raises(EarthEngineAuthError, match="does not exist"):
-        EarthEngineSource(service_account_key=tmp_path / "missing.json").initialize()
-    bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"private_key": "-----BEGIN PRIVATE KEY-----SECRETSECRET"}))
-    with pytest.raises(EarthEngineAuthError) as e:
-        EarthEngineSource(service_account_key=bad).initialize()
-    assert "client_email" in str(e.value) and "SECRET" not in str(e.value)
-    key = tmp_path / "key.json"
-    key.write_text(
+def _pem() -> str:
+    from cryptography.hazmat.primitives import serialization
+    from cryptography.hazmat.primitives.asymmetric import rsa
+
+    key = rsa.generate_private_key(public_exponent=65537, key_size=2048)
+    return key.private_bytes(
+        serialization.Encoding.PEM,
+        serialization.PrivateFormat.PKCS8,
+        serialization.NoEncryption(),
+    ).decode()
+
+
+def _service_account_key(path, email="sa@proj-a.iam.gserviceaccount.com", token_uri=None):
+    pem = _pem()
+    path.write_text(
         json.dumps(
             {
                 "type": "service_account",
-                "client_email": "sa@p.iam.gserviceaccount.com",
-                "private_key": "-----BEGIN PRIVATE KEY-----\nSECRETSECRET\n-----END PRIVATE KEY-----\n",
-                "private_key_id": "x",
-                "token_uri": "http://127.0.0.1:9/token",
+                "project_id": "proj-a",
+                "private_key_id": "0123456789abcdef0123456789abcdef01234567",
+                "private_key": pem,
+                "client_email": email,
+                "client_id": "1234567890",
+                "token_uri": token_uri or "https://oauth2.googleapis.com/token",
             }
         )
     )
+    return pem
+
+
+def _authorized_user(path, quota_project=None, token_uri=None):
+    info = {
+        "type": "authorized_user",
+        "client_id": "764086051850-abc.apps.googleusercontent.com",
+        "client_secret": "CLIENT-SECRET-abcdef",
+        "refresh_token": "1//REFRESH-TOKEN-xyz",
+    }
+    if quota_project:
+        info["quota_project_id"] = quota_project
+    if token_uri:
+        info["token_uri"] = token_uri
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(info))
+    return info
+
+
+def _received():
+    state = ee.data._get_state()
+    return state.credentials, state.cloud_api_user_project
+
+
+def test_explicit_service_account_key_comes_first(ee_offline, tmp_path, monkeypatch):
+    from google.oauth2 import service_account
+
+    opt, env = tmp_path / "opt.json", tmp_path / "env.json"
+    _service_account_key(opt, "opt@proj-a.iam.gserviceaccount.com")
+    _service_account_key(env, "env@proj-a.iam.gserviceaccount.com")
+    monkeypatch.setenv("EE_SERVICE_ACCOUNT_KEY", str(env))
+    _authorized_user(tmp_path / "gac.json")
+    monkeypatch.setenv("GOOGLE_APPLICATION_CREDENTIALS", str(tmp_path / "gac.json"))
+    EarthEngineSource(service_account_key=opt).initialize()
+    creds, project = _received()
+    assert isinstance(creds, service_account.Credentials)
+    assert creds.service_account_email == "opt@proj-a.iam.gserviceaccount.com"
+    assert list(creds.scopes) == ee.oauth.SCOPES and project == "proj-a"
+    ee.Reset()
+    EarthEngineSource(project="billing").initialize()  # the option unset: the env var
+    creds, project = _received()
+    assert creds.service_account_email == "env@proj-a.iam.gserviceaccount.com"
+    assert project == "billing"  # the explicit project wins over the key's
+
+
+def test_authorized_user_json_works_where_client_email_was_required(
+    ee_offline, tmp_path, monkeypatch
+):
+    from google.oauth2 import credentials as user_credentials
+
+    info = _authorized_user(tmp_path / "user.json", quota_project="quota-p")
+    monkeypatch.setenv("GOOGLE_APPLICATION_CREDENTIALS", str(tmp_path / "user.json"))
+    found = resolve_credentials()
+    assert found.kind == "authorized_user" and "GOOGLE_APPLICATION_CREDENTIALS" in found.source
+    EarthEngineSource().initialize()
+    creds, project = _received()
+    assert isinstance(creds, user_credentials.Credentials)
+    assert creds.refresh_token == info["refresh_token"] and creds.client_id == info["client_id"]
+    assert project == "quota-p"  # ee takes the quota project of user credentials
+    ee.Reset()
+    monkeypatch.delenv("GOOGLE_APPLICATION_CREDENTIALS")
+    EarthEngineSource(service_account_key=tmp_path / "user.json", project="p").initialize()
+    assert isinstance(_received()[0], user_credentials.Credentials)
+
+
+def test_stored_credentials_at_ee_path_before_adc(ee_offline, tmp_path, monkeypatch):
+    from google.oauth2 import credentials as user_credentials
+
+    stored = ee_offline / ".config" / "earthengine" / "credentials"
+    assert stored_credentials_path() == stored  # ee's own path, under $HOME
+    stored.parent.mkdir(parents=True)
+    stored.write_text(json.dumps({"refresh_token": "1//STORED-TOKEN", "project": "stored-p"}))
+    _service_account_key(tmp_path / "gac.json")
+    monkeypatch.setenv("GOOGLE_APPLICATION_CREDENTIALS", str(tmp_path / "gac.json"))
+    EarthEngineSource().initialize()
+    creds, project = _received()
+    assert isinstance(creds, user_credentials.Credentials)
+    assert creds.refresh_token == "1//STORED-TOKEN" and creds.client_id == ee.oauth.CLIENT_ID
+    assert project == "stored-p"
+    # a stored file without a refresh token is passed over, as ee does: ADC next
+    ee.Reset()
+    stored.write_text(json.dumps({"project": "stored-p"}))
+    found = resolve_credentials()
+    assert found.kind == "service_account" and "GOOGLE_APPLICATION_CREDENTIALS" in found.source
+    assert any("no refresh_token" in p for p in found.looked)
+
+
+def test_gcloud_adc_file_and_its_quota_project(ee_offline, tmp_path):
+    adc = tmp_path / "gcloud" / "application_default_credentials.json"
+    _authorized_user(adc, quota_project="adc-quota")
+    EarthEngineSource().initialize()
+    creds, project = _received()
+    assert type(creds).__module__ == "google.oauth2.credentials" and project == "adc-quota"
+    assert resolve_credentials().path == adc
+
+
+def test_metadata_server_credentials(ee_offline, local_server, monkeypatch):
+    from google.auth import compute_engine
+    from google.auth.compute_engine import _metadata
+
+    monkeypatch.setenv("GCE_METADATA_IP", local_server.host)
+    monkeypatch.setattr(_metadata, "_GCE_METADATA_HOST", local_server.host)
+    found = resolve_credentials()
+    assert found.kind == "compute_engine" and "metadata server" in found.source
+    assert isinstance(found.credentials, compute_engine.Credentials)
+    EarthEngineSource(project="p").initialize()
+    assert isinstance(_received()[0], compute_engine.Credentials)
+    assert "/" in local_server.hits  # google.auth really pinged it
+
+
+def test_nothing_found_lists_every_place_in_order(auth_env, caplog):
+    caplog.set_level(logging.DEBUG)
+    with pytest.raises(EarthEngineAuthError) as e:
+        EarthEngineSource().read(LayerRequest("landcover", GRID, WINDOW))
+    msg = str(e.value)
+    places = [
+        "`service_account_key:` option: not set",
+        "$EE_SERVICE_ACCOUNT_KEY: not set",
+        f"{auth_env}/.config/earthengine/credentials (`earthengine authenticate`): none",
+        "$GOOGLE_APPLICATION_CREDENTIALS: not set",
+        "application_default_credentials.json (`gcloud auth application-default login`): none",
+        "App Engine",
+        "metadata server: no answer",
+    ]
+    at = [msg.index(p) for p in places]
+    assert at == sorted(at), msg
+    assert msg.startswith("no Earth Engine credentials found; looked, in order: (1) ")
+    assert "(7) the Compute Engine" in msg and "EE_PROJECT" in msg
+
+
+def test_broken_key_files_name_the_file_never_the_key(auth_env, tmp_path, monkeypatch, caplog):
+    caplog.set_level(logging.DEBUG)
+    with pytest.raises(EarthEngineAuthError, match="missing.json .*does not exist"):
+        EarthEngineSource(service_account_key=tmp_path / "missing.json").initialize()
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"private_key": "-----BEGIN PRIVATE KEY-----SECRETSECRET"}))
+    with pytest.raises(EarthEngineAuthError, match="bad.json .*cannot be loaded") as e:
+        EarthEngineSource(service_account_key=bad).initialize()
+    assert "SECRET" not in str(e.value)
+    garbled = tmp_path / "garbled.json"
+    pem = _service_account_key(garbled)
+    info = json.loads(garbled.read_text())
+    info["private_key"] = pem[:200] + "SECRETSECRET" + pem[260:]
+    garbled.write_text(json.dumps(info))
+    with pytest.raises(EarthEngineAuthError, match="garbled.json .*type 'service_account'") as e:
+        EarthEngineSource(service_account_key=garbled).initialize()
+    assert "SECRET" not in str(e.value) and pem[40:80] not in str(e.value)
+    monkeypatch.setenv("GOOGLE_APPLICATION_CREDENTIALS", str(tmp_path / "gone.json"))
+    with pytest.raises(EarthEngineAuthError, match=r"\$GOOGLE_APPLICATION_CREDENTIALS .*gone.json"):
+        EarthEngineSource().initialize()
+    assert "SECRET" not in caplog.text and pem[40:80] not in caplog.text
+
+
+def test_rejected_credentials_never_show_the_key(auth_env, tmp_path, local_server, caplog):
+    """The real ``ee.Initialize``: its first request refreshes the token at a local endpoint
+    that refuses the grant, as Google does for a revoked key."""
+    caplog.set_level(logging.DEBUG)
+    key = tmp_path / "key.json"
+    pem = _service_account_key(key, token_uri=f"http://{local_server.host}/token")
     with pytest.raises(EarthEngineAuthError) as e:
         EarthEngineSource(service_account_key=key, project="p").initialize()
-    assert "sa@p.iam.gserviceaccount.com" in str(e.value) and "SECRET" not in str(e.value)
+    msg = str(e.value)
+    assert "did not accept the service_account credentials" in msg and "invalid_grant" in msg
+    assert "key.json" in msg and "/token" in local_server.hits
+    body = pem.split("\n")[5]
+    assert body not in msg and body not in caplog.text
+    assert "0123456789abcdef0123456789abcdef01234567" not in msg  # private_key_id
+
+
+def test_unreachable_token_endpoint_is_transient_and_retried_once_per_attempt(auth_env, tmp_path):
+    """A network failure inside ``ee.Initialize`` is the retry layer's (ee's own retries off)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        closed = s.getsockname()[1]
+    key = tmp_path / "key.json"
+    _service_account_key(key, token_uri=f"http://127.0.0.1:{closed}/token")
+    src = EarthEngineSource(
+        service_account_key=key, project="p", retry=RetryPolicy(attempts=3, base_delay_s=0.0)
+    )
+    t0 = time.monotonic()
+    with pytest.raises(TransientAcquisitionError, match="ee.Initialize .*after 3 attempts"):
+        src.initialize()
+    assert time.monotonic() - t0 < 10  # ee's own 5 discovery retries (~37 s) are off
+
+
+def test_authorized_user_errors_never_show_its_secrets(auth_env, tmp_path, monkeypatch, caplog):
+    caplog.set_level(logging.DEBUG)
+    user = tmp_path / "user.json"
+    info = _authorized_user(user)
+    del info["refresh_token"]
+    user.write_text(json.dumps(info))
+    with pytest.raises(
+        EarthEngineAuthError, match="user.json .*authorized_user.*refresh_token"
+    ) as e:
+        EarthEngineSource(service_account_key=user).initialize()
+    monkeypatch.setenv("GOOGLE_APPLICATION_CREDENTIALS", str(user))
+    with pytest.raises(
+        EarthEngineAuthError,
+        match=r"\$GOOGLE_APPLICATION_CREDENTIALS \(.*user.json\) .*missing fields refresh_token",
+    ) as e2:
+        EarthEngineSource().initialize()
+    for msg in (str(e.value), str(e2.value), caplog.text):
+        assert info["client_secret"] not in msg
