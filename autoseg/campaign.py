@@ -4,7 +4,8 @@ The pose log (``poses.csv``, the EKF output at its own rate) is interpolated to 
 timestamp plus ``poses.time_offset_s``: position linearly (latitude, longitude, altitude),
 attitude by SLERP. A frame outside the log's time span is skipped with a stated reason. The
 vertical datum is resolved here (see docs/conventions.md): :meth:`Trajectory.frame_poses` returns
-orthometric heights given a function that samples the DEM.
+orthometric heights, given the geoid (a constant N or a geoid grid, :mod:`autoseg.geo.datum`) for
+ellipsoidal heights and a function that samples the DEM for heights above take-off.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from autoseg.config import CampaignConfig, CampaignError, load_config
+from autoseg.geo.datum import DEFAULT_GEOID_GRID, GeoidGrid, GeoidGridError
 from autoseg.geo.rotations import UNIT_TOLERANCE, slerp
 
 FRAME_COLUMNS = ("frame", "timestamp")
@@ -161,6 +163,8 @@ class Trajectory:
     poses: PoseLog
     time_offset_s: float = 0.0
     skipped: list[SkippedFrame] = field(default_factory=list)
+    #: the geoid grid for ellipsoidal heights (set by :func:`load_campaign`; ``None``: EGM96)
+    geoid: GeoidGrid | None = None
 
     def frame_poses(
         self,
@@ -172,16 +176,23 @@ class Trajectory:
     ) -> list[FramePose]:
         """Interpolated poses of ``frames`` (all covered by the log), heights orthometric.
 
-        ``dem_height(lat, lon)`` (needed for ``above_takeoff``) samples the DEM; the take-off
-        elevation is the DEM under the log's first pose.
+        For ``ellipsoid`` heights ``H = h - N``: ``N`` is ``geoid_height_m`` when given, else
+        computed per pose from :attr:`geoid` (default EGM96). ``dem_height(lat, lon)`` (needed for
+        ``above_takeoff``) samples the DEM; the take-off elevation is the DEM under the log's
+        first pose.
         """
         times = np.array([f.timestamp for f in frames]) + self.time_offset_s
         lat, lon, alt, q = self.poses.interpolate(times)
         if altitude == "orthometric":
             height = alt
         elif altitude == "ellipsoid":
-            assert geoid_height_m is not None
-            height = alt - geoid_height_m
+            if geoid_height_m is not None:
+                height = alt - geoid_height_m
+            else:
+                try:
+                    height = (self.geoid or GeoidGrid.find()).orthometric(alt, lat, lon)
+                except GeoidGridError as e:
+                    raise CampaignError(f"{self.poses.path}: {e}") from None
         elif altitude == "above_takeoff":
             if dem_height is None:
                 raise ValueError("above_takeoff altitude needs the DEM")
@@ -266,6 +277,23 @@ class Campaign:
     config: CampaignConfig
     trajectories: list[Trajectory]
 
+    def vertical_datum(self) -> dict[str, object]:
+        """How pose heights become orthometric, for the run record (names the geoid grid)."""
+        poses = self.config.poses
+        out: dict[str, object] = {"altitude": poses.altitude}
+        if poses.altitude == "ellipsoid":
+            if poses.geoid_height_m is not None:
+                out.update(geoid="campaign geoid_height_m", geoid_height_m=poses.geoid_height_m)
+            else:
+                grid = campaign_geoid(self.config, self.root)
+                assert grid is not None  # ellipsoid without geoid_height_m always has one
+                out.update(grid.describe())
+        elif poses.altitude == "above_takeoff":
+            out["geoid"] = "none: the DEM elevation under each trajectory's first pose is added"
+        else:
+            out["geoid"] = "none: heights are in the DEM's vertical datum"
+        return out
+
     def resolve(self, relative: str) -> str:
         """A path from ``campaign.yaml`` made absolute (URLs are left alone)."""
         if "://" in relative or relative.startswith("/vsi"):
@@ -284,6 +312,24 @@ def campaign_root(path: str | Path) -> Path:
     return path.parent if path.is_file() else path
 
 
+def campaign_geoid(config: CampaignConfig, root: Path) -> GeoidGrid | None:
+    """The geoid grid of a campaign: needed for ellipsoidal heights without ``geoid_height_m``.
+
+    ``poses.geoid_grid`` (a file name looked for in the campaign folder then PROJ's folders, or a
+    path relative to the campaign), else EGM96 (:data:`~autoseg.geo.datum.DEFAULT_GEOID_GRID`).
+
+    Raises:
+        CampaignError: the grid cannot be found (the message says where it looked and the fix).
+    """
+    poses = config.poses
+    if poses.altitude != "ellipsoid" or poses.geoid_height_m is not None:
+        return None
+    try:
+        return GeoidGrid.find(poses.geoid_grid or DEFAULT_GEOID_GRID, base=root)
+    except GeoidGridError as e:
+        raise CampaignError(f"{root / 'campaign.yaml'}: poses.geoid_grid: {e}") from None
+
+
 def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Campaign:
     """Read and validate a campaign folder (configuration, every trajectory, every pose log)."""
     root = campaign_root(root)
@@ -299,7 +345,10 @@ def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Ca
         ids = [i for i in ids if i in trajectories]
     if not ids:
         raise CampaignError(f"{traj_root} holds no trajectory folders")
+    geoid = campaign_geoid(config, root)  # a missing grid fails here, before any work
     trajs = [read_trajectory(traj_root / i, config.poses.time_offset_s) for i in ids]
+    for t in trajs:
+        t.geoid = geoid
     return Campaign(root, config, trajs)
 
 

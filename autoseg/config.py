@@ -67,20 +67,34 @@ class CameraConfig(_Strict):
 
 
 class PosesConfig(_Strict):
-    """How to read ``poses.csv``."""
+    """How to read ``poses.csv``.
+
+    With ``altitude: ellipsoid`` the geoid undulation N (orthometric = ellipsoid - N) is either
+    ``geoid_height_m`` (one value for the site) or computed per pose from ``geoid_grid`` (a grid
+    file name or a path relative to the campaign; default EGM96 ``egm96_15.gtx``), see
+    autoseg/geo/datum.py.
+    """
 
     attitude: Literal["body_to_ned"] = "body_to_ned"
     altitude: Literal["orthometric", "ellipsoid", "above_takeoff"] = "orthometric"
     geoid_height_m: float | None = None
+    geoid_grid: str | None = None
     time_offset_s: float = 0.0
 
     @model_validator(mode="after")
-    def _geoid_needed(self) -> PosesConfig:
-        if self.altitude == "ellipsoid" and self.geoid_height_m is None:
+    def _one_geoid(self) -> PosesConfig:
+        if self.geoid_grid is not None and self.geoid_height_m is not None:
             raise ValueError(
-                "altitude 'ellipsoid' needs geoid_height_m (the geoid undulation N at the site, "
-                "e.g. from NOAA's GEOID18 or EGM2008), so that orthometric = ellipsoid - N"
+                "give either geoid_height_m (a constant N for the site) or geoid_grid (N per "
+                "pose from a geoid grid), not both"
             )
+        if self.geoid_grid is not None and self.altitude != "ellipsoid":
+            raise ValueError(
+                f"geoid_grid is used only with altitude 'ellipsoid' (altitude is "
+                f"{self.altitude!r}); remove it or set `altitude: ellipsoid`"
+            )
+        if self.geoid_grid is not None and not self.geoid_grid.strip():
+            raise ValueError("geoid_grid is empty; name a grid file (e.g. egm96_15.gtx) or a path")
         return self
 
 

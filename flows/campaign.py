@@ -190,6 +190,7 @@ def campaign_flow(
         "mlflow_run_id": parent,
         "mlflow_tracking_uri": tracking.tracking_uri() if track else None,
         "config": json.loads(config.model_dump_json()),
+        "vertical_datum": camp.vertical_datum(),  # the geoid grid (or constant N) used
         "terrain_info": json.loads((Path(terrain_dir) / "terrain.json").read_text()),
     }
     write_json(layout.run_record, run_record)

@@ -1,6 +1,8 @@
 from pathlib import Path
 
+import numpy as np
 import pytest
+import rasterio
 from scipy.spatial.transform import Rotation, Slerp
 
 from autoseg.campaign import load_campaign, manifest_hash, read_pose_log, read_trajectory
@@ -59,6 +61,103 @@ def test_time_offset_shifts_frames(tmp_path):
     traj = read_trajectory(_trajectory(tmp_path, frame_times=(-0.5, 0.0)), time_offset_s=0.5)
     poses = traj.frame_poses(traj.frames, "orthometric")
     assert [p.height for p in poses] == pytest.approx([100.0, 105.0])
+
+
+def _egm96_by_hand(lat, lon):
+    """EGM96 N read from the grid file with GDAL and interpolated bilinearly here (no PROJ)."""
+    with rasterio.open("/usr/share/proj/egm96_15.gtx") as ds:
+        grid = ds.read(1).astype(np.float64)
+        t = ds.transform
+    col = (np.asarray(lon) - t.c) / t.a - 0.5  # pixel centres are the 15' grid's nodes
+    row = (np.asarray(lat) - t.f) / t.e - 0.5
+    c0, r0 = np.floor(col).astype(int), np.floor(row).astype(int)
+    fc, fr = col - c0, row - r0
+    c1 = (c0 + 1) % grid.shape[1]
+    return (
+        grid[r0, c0] * (1 - fc) * (1 - fr)
+        + grid[r0, c1] * fc * (1 - fr)
+        + grid[r0 + 1, c0] * (1 - fc) * fr
+        + grid[r0 + 1, c1] * fc * fr
+    )
+
+
+def _spread_trajectory(root: Path) -> Path:
+    """Poses far apart (N changes by metres between them)."""
+    traj = root / "trajectories" / "t1"
+    (traj / "frames").mkdir(parents=True)
+    _write_poses(
+        traj / "poses.csv",
+        [[0.0, 37.0, -84.0, 300.0, *_quat(0)], [2.0, 38.5, -82.2, 320.0, *_quat(0)]],
+    )
+    lines = ["frame,timestamp"]
+    for i, t in enumerate((0.0, 0.7, 1.3, 2.0)):
+        (traj / f"frames/f{i}.png").write_bytes(b"")
+        lines.append(f"frames/f{i}.png,{t}")
+    (traj / "frames.csv").write_text("\n".join(lines) + "\n")
+    return traj
+
+
+def test_ellipsoid_heights_without_n_use_egm96_per_pose(tmp_path):
+    traj = read_trajectory(_spread_trajectory(tmp_path))
+    poses = traj.frame_poses(traj.frames, "ellipsoid")
+    lat = np.array([p.lat for p in poses])
+    lon = np.array([p.lon for p in poses])
+    h = 300.0 + 10.0 * np.array([0.0, 0.7, 1.3, 2.0])
+    n = _egm96_by_hand(lat, lon)
+    assert np.ptp(n) > 2.0  # N really varies along this log
+    assert np.allclose([p.height for p in poses], h - n, atol=1e-3)
+    const = traj.frame_poses(traj.frames, "ellipsoid", geoid_height_m=-33.0)
+    assert [p.height for p in const] == pytest.approx(list(h + 33.0))  # the constant wins
+
+
+def _campaign(root: Path, poses_yaml: str) -> None:
+    root.mkdir(exist_ok=True)
+    (root / "campaign.yaml").write_text(GOOD.replace("  altitude: orthometric\n", poses_yaml))
+    _spread_trajectory(root)
+
+
+def test_campaign_geoid_grid_named_and_recorded(tmp_path):
+    from tests.geo.test_datum import _linear_grid
+
+    (tmp_path / "grids").mkdir()
+    _linear_grid(tmp_path / "grids" / "site.gtx")
+    _campaign(tmp_path, "  altitude: ellipsoid\n  geoid_grid: grids/site.gtx\n")
+    camp = load_campaign(tmp_path)
+    traj = camp.trajectories[0]
+    assert traj.geoid.path == (tmp_path / "grids" / "site.gtx").resolve()
+    poses = traj.frame_poses(traj.frames, "ellipsoid")
+    lat = np.array([p.lat for p in poses])
+    lon = np.array([p.lon for p in poses])
+    n = -30.0 + 2.0 * (lat - 36.0) + 0.5 * (lon + 86.0)
+    h = 300.0 + 10.0 * np.array([0.0, 0.7, 1.3, 2.0])
+    assert np.allclose([p.height for p in poses], h - n, atol=1e-4)
+    assert camp.vertical_datum() == {
+        "altitude": "ellipsoid",
+        "geoid": "grid site.gtx",
+        "grid": str(traj.geoid.path),
+        "model": "site.gtx",
+    }
+
+
+def test_campaign_vertical_datum_record_and_missing_grid(tmp_path):
+    _campaign(tmp_path / "a", "  altitude: ellipsoid\n")
+    rec = load_campaign(tmp_path / "a").vertical_datum()
+    assert rec["geoid"] == "grid egm96_15.gtx" and rec["model"] == "EGM96"
+    assert rec["grid"] == "/usr/share/proj/egm96_15.gtx"
+    _campaign(tmp_path / "b", "  altitude: ellipsoid\n  geoid_height_m: -33.1\n")
+    camp = load_campaign(tmp_path / "b")
+    assert camp.trajectories[0].geoid is None
+    assert camp.vertical_datum() == {
+        "altitude": "ellipsoid",
+        "geoid": "campaign geoid_height_m",
+        "geoid_height_m": -33.1,
+    }
+    _campaign(tmp_path / "c", "  altitude: ellipsoid\n  geoid_grid: us_noaa_g2018u0.tif\n")
+    with pytest.raises(CampaignError) as e:
+        load_campaign(tmp_path / "c")
+    msg = str(e.value)
+    assert "campaign.yaml: poses.geoid_grid: geoid grid us_noaa_g2018u0.tif not found" in msg
+    assert "/usr/share/proj" in msg and "geoid_height_m" in msg
 
 
 def test_altitude_modes(tmp_path):

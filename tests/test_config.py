@@ -59,13 +59,32 @@ def test_non_unit_mount_quaternion():
     assert "c.yaml:11" in msg and "norm 1.118034" in msg and "unit quaternion" in msg
 
 
-def test_ellipsoid_needs_geoid_height():
-    msg = _error(GOOD.replace("altitude: orthometric", "altitude: ellipsoid"))
-    assert "geoid_height_m" in msg
+def test_ellipsoid_takes_a_constant_n_or_a_geoid_grid():
+    grid = parse_config(GOOD.replace("altitude: orthometric", "altitude: ellipsoid"))
+    assert grid.poses.geoid_height_m is None and grid.poses.geoid_grid is None  # EGM96 then
     ok = parse_config(
         GOOD.replace("altitude: orthometric", "altitude: ellipsoid\n  geoid_height_m: -33.1")
     )
     assert ok.poses.geoid_height_m == -33.1
+    named = parse_config(
+        GOOD.replace(
+            "altitude: orthometric", "altitude: ellipsoid\n  geoid_grid: us_noaa_g2018u0.tif"
+        )
+    )
+    assert named.poses.geoid_grid == "us_noaa_g2018u0.tif"
+    both = _error(
+        GOOD.replace(
+            "altitude: orthometric",
+            "altitude: ellipsoid\n  geoid_height_m: -33.1\n  geoid_grid: egm96_15.gtx",
+        )
+    )
+    assert (
+        "c.yaml:13: poses: give" in both and "either geoid_height_m" in both and "not both" in both
+    )
+    unused = _error(
+        GOOD.replace("altitude: orthometric", "altitude: orthometric\n  geoid_grid: g.gtx")
+    )
+    assert "geoid_grid is used only with altitude 'ellipsoid'" in unused
 
 
 def test_bad_altitude_mode_and_scheme():
