@@ -10,6 +10,8 @@ from typing import Annotated
 
 import typer
 
+from autoseg.refine.registry import AUTO, refiner_choices
+
 app = typer.Typer(
     help="Semantic segmentation labels for aerial thermal frames from satellite land cover, "
     "elevation and pose.",
@@ -18,14 +20,10 @@ app = typer.Typer(
 )
 
 
-class RefinerName(StrEnum):
-    """Refiners the CLI offers."""
+RefinerName = StrEnum("RefinerName", {name: name for name in refiner_choices()})
+"""Refiners the CLI offers: ``auto`` and every registered refiner (read from the registry)."""
 
-    slic = "slic"
-    felzenszwalb = "felzenszwalb"
-    none = "none"
-    sam = "sam"
-    crf = "crf"
+DEFAULT_REFINER = RefinerName(AUTO)
 
 
 class ClassSetName(StrEnum):
@@ -54,8 +52,11 @@ def run(
     ],
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
     refiner: Annotated[
-        RefinerName, typer.Option(help="projected-label refinement")
-    ] = RefinerName.slic,
+        RefinerName,
+        typer.Option(
+            help="projected-label refinement; auto: sam with a checkpoint, else the best CPU refiner"
+        ),
+    ] = DEFAULT_REFINER,
     class_set: Annotated[
         ClassSetName, typer.Option(help="class set of labels and metrics")
     ] = ClassSetName.cm6,
@@ -80,11 +81,14 @@ def run(
 
     from autoseg.campaign import load_campaign
     from autoseg.config import CampaignError
+    from autoseg.refine.registry import resolve_refiner
 
     try:
         camp = load_campaign(campaign, trajectory)
-    except CampaignError as exc:
+        choice = resolve_refiner(refiner.value, refiner_options)
+    except (CampaignError, ValueError, RuntimeError) as exc:
         _fail(str(exc))
+    typer.echo(f"refiner: {choice.name} ({choice.reason})", err=True)
     from flows.campaign import campaign_flow
     from tasks.runtime import Progress
 
@@ -132,6 +136,9 @@ def _print_result(result: dict, out: Path) -> None:
         for item in failures[:5]:
             typer.echo(f"  {tid}/{item['frame']}: {item['reason']}")
     cs = result["class_set"]
+    if result.get("refiner_choice"):
+        c = result["refiner_choice"]
+        typer.echo(f"refiner:  {c['name']} ({c['reason']})")
     for kind in ("projected", "refined"):
         if kind in result:
             r = result[kind]
@@ -201,8 +208,11 @@ def demo(
         "demo"
     ),
     refiner: Annotated[
-        RefinerName, typer.Option(help="projected-label refinement")
-    ] = RefinerName.slic,
+        RefinerName,
+        typer.Option(
+            help="projected-label refinement; auto: sam with a checkpoint, else the best CPU refiner"
+        ),
+    ] = DEFAULT_REFINER,
 ) -> None:
     """Generate the demo campaign (once) and label it."""
     from autoseg.synth import generate_campaign

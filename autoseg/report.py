@@ -173,6 +173,13 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
         f" · outputs <code>{html.escape(str(out))}</code>"
         f" · report written {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}</p>",
     ]
+    choice = run.get("refiner_choice") or metrics.get("refiner_choice")
+    if choice:
+        parts.append(
+            f'<p class="meta">refiner asked for: <b>{html.escape(str(choice.get("requested")))}'
+            f"</b>; chosen: <b>{html.escape(str(choice.get('name')))}</b> "
+            f"({html.escape(str(choice.get('reason')))})</p>"
+        )
     if metrics.get("mlflow"):
         link = str(metrics["mlflow"])
         body = (

@@ -13,6 +13,7 @@ Read top to bottom, it is the whole pipeline of the paper (Steps 1-3 plus evalua
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 from typing import Literal
 
@@ -25,13 +26,14 @@ from autoseg.config import with_source_overrides
 from autoseg.layout import OutputLayout
 from autoseg.outputs import write_json
 from autoseg.pipeline import LabelSettings
+from autoseg.refine.registry import refiner_choices, resolve_refiner
 from flows.trajectory import trajectory_flow
 from tasks import runtime, tracking
 from tasks.report import report_task
 from tasks.reporting import metric_names, report_campaign_task
 from tasks.terrain import prepare_terrain_task
 
-Refiner = Literal["slic", "felzenszwalb", "none", "sam", "crf"]
+Refiner = Literal[tuple(refiner_choices())]  # type: ignore[valid-type]  # read from the registry
 ClassSet = Literal["cm6", "cm5", "cm3"]
 
 
@@ -71,7 +73,7 @@ def markdown_table(result: dict, trajectories: list[dict], mlflow_link: str | No
 def campaign_flow(
     campaign: str,
     out: str,
-    refiner: Refiner = "slic",
+    refiner: Refiner = "auto",
     class_set: ClassSet = "cm6",
     trajectories: list[str] | None = None,
     batch_size: int = 8,
@@ -87,7 +89,9 @@ def campaign_flow(
     Args:
         campaign: path of the campaign folder (holds campaign.yaml and trajectories/).
         out: output folder (created; a rerun skips finished frames).
-        refiner: how projected labels are refined: slic | felzenszwalb | none | sam | crf.
+        refiner: how projected labels are refined (a registered refiner); ``auto``: SAM when a
+            checkpoint is configured, else the best CPU refiner (the choice and its reason go to
+            the log, ``run.json`` and the result).
         class_set: class set of the labels and metrics: cm6 | cm5 | cm3.
         trajectories: only these trajectory ids (default: all).
         batch_size: frames per task (thousands of one-frame tasks overload Prefect).
@@ -114,6 +118,9 @@ def campaign_flow(
 
     terrain_dir = prepare_terrain_task(campaign_dir, sources)
     options = dict(refiner_options or {})
+    choice = resolve_refiner(refiner, options)
+    logger.info("refiner %s: %s", choice.name, choice.reason)
+    refiner = choice.name
     if refiner == "sam":  # SAM's masks are cached apart from the vote (see docs/sam.md)
         options.setdefault("cache_dir", str(runtime.cache_dir() / "sam-masks"))
     settings = LabelSettings(refiner=refiner, class_set=class_set, refiner_options=options)
@@ -127,6 +134,8 @@ def campaign_flow(
         params.update(
             {
                 "run.refiner": refiner,
+                "run.refiner_requested": choice.requested,
+                "run.refiner_reason": choice.reason,
                 "run.class_set": class_set,
                 "run.campaign": campaign_dir,
                 "run.out": str(out_dir),
@@ -170,6 +179,7 @@ def campaign_flow(
         if parent and status == "FAILED":
             tracking.end_run(parent, status)
     layout = OutputLayout(out_dir)
+    result["refiner_choice"] = asdict(choice)
     result["trajectories"] = {
         s["trajectory"]: {
             k: s[k] for k in ("frames", "projected", "refined", "mlflow_run_id") if k in s
@@ -185,6 +195,7 @@ def campaign_flow(
         "campaign": campaign_dir,
         "out": str(out_dir),
         "settings": settings_dict,
+        "refiner_choice": asdict(choice),
         "terrain": terrain_dir,
         "fingerprint": fingerprint,
         "mlflow_run_id": parent,

@@ -19,8 +19,11 @@ from prefect.deployments import run_deployment
 
 from autoseg import inbox as lib
 from autoseg.campaign import load_campaign
+from autoseg.refine.registry import refiner_choices
 
 CAMPAIGN_DEPLOYMENT = "label-campaign/campaign"
+
+Refiner = Literal[tuple(refiner_choices())]  # type: ignore[valid-type]  # read from the registry
 
 
 def validate_campaign(folder: Path) -> None:
@@ -62,7 +65,7 @@ def report_markdown(inbox: str, decisions: list[lib.Decision], runs: dict[str, s
 def inbox_flow(
     inbox: str,
     out_root: str,
-    refiner: Literal["slic", "felzenszwalb", "none", "sam", "crf"] = "slic",
+    refiner: Refiner = "auto",
     class_set: Literal["cm6", "cm5", "cm3"] = "cm6",
     deployment: str = CAMPAIGN_DEPLOYMENT,
     state_dir: str | None = None,

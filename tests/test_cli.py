@@ -30,6 +30,16 @@ def test_run_help_lists_the_options():
         assert flag in res.output
 
 
+def test_refiner_choices_come_from_the_registry_and_default_to_auto():
+    from autoseg.refine.registry import refiner_choices
+
+    wide = {"COLUMNS": "250"}  # rich wraps the help table to the terminal
+    res = CliRunner().invoke(app, ["run", "--help"], env=wide)
+    assert "<" + "|".join(refiner_choices()) + ">" in res.output
+    assert "[default: auto]" in res.output
+    assert "[default: auto]" in CliRunner().invoke(app, ["demo", "--help"], env=wide).output
+
+
 def test_refiner_options_are_yaml_scalars():
     assert _parse_options(
         ["n_segments=200", "sigma=0.5", "device=cpu", "enforce-connectivity=false"]

@@ -96,6 +96,11 @@ def run_out(tmp_path_factory):
         {
             "campaign": "/data/site-x",
             "settings": {"refiner": "slic", "class_set": CLASS_SET},
+            "refiner_choice": {
+                "requested": "auto",
+                "name": "slic",
+                "reason": "no SAM checkpoint configured <test>",
+            },
             "config": {"name": "site-x <2024>", "camera": {"fx": 600.0}},
         },
     )
@@ -162,6 +167,13 @@ def test_table_holds_every_trajectory_with_its_numbers(run_out):
     miou = {r[0]: float(r[5]) for r in rows}
     assert miou["t-a"] > miou["t-b"] > miou["t-c"]
     assert not page.scripts_src and not page.links  # nothing to fetch
+
+
+def test_the_refiner_choice_and_its_reason_are_shown(run_out):
+    out, _, _ = run_out
+    page = render_report(out)
+    assert "refiner asked for: <b>auto</b>; chosen: <b>slic</b>" in page
+    assert "no SAM checkpoint configured &lt;test&gt;" in page
 
 
 def test_images_are_relative_and_exist_and_text_is_escaped(run_out):

@@ -190,6 +190,26 @@ def test_cli_run_reports_and_survives_a_bad_frame(
     ) <= {0, 1, 2, 255}
 
 
+def test_cli_default_refiner_is_auto_and_says_what_it_chose(tiny_campaign, tmp_path, monkeypatch):
+    from autoseg.cli import app
+
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("AUTOSEG_SAM_CHECKPOINT", raising=False)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["run", str(tiny_campaign), "--out", str(out), "--no-mlflow"])
+    assert res.exit_code == 0, res.output
+    assert "refiner: crf (no SAM checkpoint configured" in res.output
+    run = json.loads((out / "run.json").read_text())
+    assert run["settings"]["refiner"] == "crf"
+    assert run["refiner_choice"]["requested"] == "auto" and run["refiner_choice"]["name"] == "crf"
+    assert json.loads((out / "metrics.json").read_text())["refiner"] == "crf"
+    bad = CliRunner().invoke(
+        app,
+        ["run", str(tiny_campaign), "--out", str(out), "--option", "checkpoint=/nowhere/sam.pth"],
+    )
+    assert bad.exit_code == 2 and "is not a file" in bad.output
+
+
 def test_cli_rejects_an_invalid_campaign(tiny_campaign, tmp_path):
     from autoseg.cli import app
 

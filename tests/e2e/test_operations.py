@@ -74,7 +74,10 @@ def ui_run(stack, tiny_campaign, tmp_path_factory):
     api = stack.config.prefect_api_url
     deployment = httpx.get(f"{api}/deployments/name/label-campaign/campaign", timeout=10).json()
     schema = deployment["parameter_openapi_schema"]["properties"]
-    assert schema["refiner"]["enum"] == ["slic", "felzenszwalb", "none", "sam", "crf"]
+    from autoseg.refine.registry import refiner_choices
+
+    assert schema["refiner"]["enum"] == refiner_choices() and "auto" in refiner_choices()
+    assert schema["refiner"]["default"] == "auto"
     assert (
         schema["class_set"]["enum"] == ["cm6", "cm5", "cm3"] and schema["campaign"]["description"]
     )
