@@ -14,13 +14,14 @@ ARG PYTHON_IMAGE=python:3.11-slim-bookworm
 ARG TORCH=cpu
 
 FROM ${PYTHON_IMAGE} AS system
-# Mesa (OSMesa + EGL + the software DRI drivers), GLU for pyrender, a compiler for pydensecrf2.
+# Mesa (OSMesa + EGL + the software DRI drivers), GLU for pyrender, a compiler for pydensecrf2,
+# proj-data for the EGM96 geoid grid (autoseg/geo/datum.py).
 # Debian stable's security updates move these versions, so they are not pinned.
 # hadolint ignore=DL3008
 RUN apt-get update \
     && apt-get install -y --no-install-recommends \
         libosmesa6 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libglu1-mesa libglib2.0-0 \
-        build-essential git curl ca-certificates tini \
+        build-essential git curl ca-certificates tini proj-data \
     && rm -rf /var/lib/apt/lists/*
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \

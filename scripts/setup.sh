@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
-APT_PACKAGES="libosmesa6 libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa postgresql postgresql-15-postgis-3 chromium chromium-driver"
+APT_PACKAGES="libosmesa6 libegl1 libegl-mesa0 libgl1-mesa-dri libglu1-mesa postgresql postgresql-15-postgis-3 chromium chromium-driver proj-data"
 
 missing=""
 for p in $APT_PACKAGES; do
