@@ -80,6 +80,10 @@ class PosesConfig(_Strict):
     geoid_height_m: float | None = None
     geoid_grid: str | None = None
     time_offset_s: float = 0.0
+    sigma_position_m: float | None = Field(default=None, gt=0)
+    """1-sigma horizontal position error of the pose log, metres (per-pixel confidence)."""
+    sigma_attitude_deg: float | None = Field(default=None, gt=0)
+    """1-sigma attitude error of the pose log, degrees (per-pixel confidence)."""
 
     @model_validator(mode="after")
     def _one_geoid(self) -> PosesConfig:
