@@ -72,6 +72,14 @@ def run(
     option: Annotated[
         list[str] | None, typer.Option("--option", help="refiner option KEY=VALUE (repeatable)")
     ] = None,
+    ignore_below: Annotated[
+        float | None,
+        typer.Option(
+            min=0.0,
+            max=1.0,
+            help="write 255 (ignore) into labels where the confidence is below this probability",
+        ),
+    ] = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="show Prefect's logs")] = False,
 ) -> None:
     """Label a campaign: project land cover into every frame, refine, evaluate, write outputs."""
@@ -107,6 +115,7 @@ def run(
                 track=mlflow,
                 refiner_options=refiner_options,
                 dask_address=dask,
+                ignore_below=ignore_below,
             )
         except CampaignError as exc:
             _fail(str(exc))
@@ -146,8 +155,19 @@ def _print_result(result: dict, out: Path) -> None:
                 f"{kind:>9} mIoU ({cs}): dataset {r['dataset_miou']:.3f}, trajectory-averaged "
                 f"{r['trajectory_averaged_miou']:.3f}"
             )
+    conf = result.get("confidence")
+    if conf:
+        cells = ", ".join(
+            f"{float(c):.0%} {a:.3f}" for c, a in conf["accuracy_at_coverage"].items() if a
+        )
+        ece = conf["reliability"]["ece"]
+        typer.echo(
+            f"confidence: kept-pixel accuracy at coverage {cells}; calibration error (ECE) "
+            f"{ece:.3f}"
+        )
     typer.echo(
-        f"\nlabels:   {out}/<trajectory>/labels/*.png (refined), projected/*.png (raw projection)"
+        f"\nlabels:   {out}/<trajectory>/labels/*.png (refined), projected/*.png (raw projection),"
+        " confidence/*.png (probability x 255 that the label is right)"
     )
     typer.echo(
         f"overlays: {out}/<trajectory>/overlays/*.png   samples: {out}/<trajectory>/samples.png"
@@ -232,6 +252,7 @@ def demo(
         dask=None,
         mlflow=True,
         option=None,
+        ignore_below=None,
         verbose=False,
     )
 

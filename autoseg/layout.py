@@ -7,11 +7,14 @@ OUT/confusion_<kind>.png              confusion-matrix plots (kind: projected | 
 OUT/run.json                          resolved configuration, settings, MLflow run id, failures
 OUT/<trajectory>/projected/<stem>.png raw projection, palette PNG of class ids (255 unknown)
 OUT/<trajectory>/labels/<stem>.png    refined labels, palette PNG of class ids
+OUT/<trajectory>/confidence/<stem>.png estimated probability (x 255, greyscale) that the label is right
 OUT/<trajectory>/overlays/<stem>.png  thermal frame with the refined labels blended
 OUT/<trajectory>/frames/<stem>.json   per-frame record (written last: the frame is finished)
 OUT/<trajectory>/metrics.json         the trajectory's metrics (when ground truth exists)
 OUT/<trajectory>/per_frame_miou.png   mIoU along the trajectory
 OUT/<trajectory>/samples.png          thermal | projected | refined | truth for sample frames
+OUT/coverage.png                      kept-pixel accuracy against coverage (confidence ranking)
+OUT/reliability.png                   predicted confidence against observed accuracy, in bins
 ```
 """
 
@@ -39,6 +42,10 @@ class OutputLayout:
         """Refined labels of one frame."""
         return self.root / trajectory / "labels" / f"{stem}.png"
 
+    def confidence(self, trajectory: str, stem: str) -> Path:
+        """Confidence map of one frame (uint8 greyscale, probability x 255)."""
+        return self.root / trajectory / "confidence" / f"{stem}.png"
+
     def overlay(self, trajectory: str, stem: str) -> Path:
         """Colour overlay of one frame."""
         return self.root / trajectory / "overlays" / f"{stem}.png"
@@ -54,6 +61,7 @@ class OutputLayout:
             for p in (
                 self.projected(trajectory, stem),
                 self.labels(trajectory, stem),
+                self.confidence(trajectory, stem),
                 self.overlay(trajectory, stem),
             )
         )
@@ -84,6 +92,16 @@ class OutputLayout:
     def run_record(self) -> Path:
         """Run description JSON."""
         return self.root / "run.json"
+
+    @property
+    def coverage_plot(self) -> Path:
+        """Kept-pixel accuracy against coverage."""
+        return self.root / "coverage.png"
+
+    @property
+    def reliability_plot(self) -> Path:
+        """Reliability diagram of the confidence maps."""
+        return self.root / "reliability.png"
 
     def confusion_plot(self, kind: str) -> Path:
         """Confusion-matrix plot of ``kind`` (projected | refined)."""

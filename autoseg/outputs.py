@@ -193,6 +193,22 @@ def write_png_rgb(path: str | Path, rgb: np.ndarray) -> None:
         Image.fromarray(rgb).save(fh, format="PNG")
 
 
+def write_png_gray(path: str | Path, values: np.ndarray) -> None:
+    """Write a uint8 ``(H, W)`` map (e.g. a confidence map, 0-255) as a greyscale PNG, atomically."""
+    values = np.asarray(values)
+    if values.dtype != np.uint8 or values.ndim != 2:
+        raise ValueError(f"expected a uint8 (H, W) map, got {values.dtype} {values.shape}")
+    write_png_rgb(path, values)
+
+
+def read_png_gray(path: str | Path) -> np.ndarray:
+    """Read a greyscale PNG written by :func:`write_png_gray` as uint8 ``(H, W)``."""
+    with Image.open(path) as im:
+        if im.mode != "L":
+            raise ValueError(f"{path} is a {im.mode} PNG, not a greyscale (L) one")
+        return np.asarray(im, dtype=np.uint8)
+
+
 def to_jsonable(obj: Any) -> Any:
     """Convert ``obj`` for strict JSON: NaN/inf -> None, numpy -> Python, paths -> str."""
     if isinstance(obj, Mapping):

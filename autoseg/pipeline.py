@@ -21,13 +21,21 @@ import numpy as np
 
 from autoseg import classes, thermal
 from autoseg.campaign import Campaign, Frame, FramePose, Trajectory
+from autoseg.confidence import PoseSigmas, confidence_map, ignore_below, model_for, pose_sigmas
 from autoseg.config import CampaignConfig
 from autoseg.geo.camera import CameraModel, CameraMount
 from autoseg.geo.pose import camera_pose
 from autoseg.geo.utm import MapFrame
 from autoseg.layout import OutputLayout
-from autoseg.metrics import confusion_matrix
-from autoseg.outputs import overlay, read_label_png, write_json, write_label_png, write_png_rgb
+from autoseg.metrics import IGNORE, confidence_histogram, confusion_matrix
+from autoseg.outputs import (
+    overlay,
+    read_label_png,
+    write_json,
+    write_label_png,
+    write_png_gray,
+    write_png_rgb,
+)
 from autoseg.refine.regions import Protection, frame_regions, protect
 from autoseg.refine.registry import (
     LabelRefiner,
@@ -51,12 +59,21 @@ class LabelSettings:
         refiner_options: keyword options of the refiner.
         safeguards: keep refiners from crossing the horizon or erasing a large projected class
             (:mod:`autoseg.refine.regions`); off only to measure what they would do.
+        ignore_below: write 255 into the labels where the confidence is below this probability
+            (``--ignore-below``); None keeps every label. Metrics are of the full labels.
     """
 
     refiner: str = "auto"
     class_set: str = "cm6"
     refiner_options: dict[str, Any] = field(default_factory=dict)
     safeguards: bool = True
+    ignore_below: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.ignore_below is not None and not 0.0 <= self.ignore_below <= 1.0:
+            raise ValueError(
+                f"ignore_below is a probability in [0, 1] (e.g. 0.6), got {self.ignore_below}"
+            )
 
     def fingerprint(self, extra: str = "") -> str:
         """A short hash naming these settings (stored with every finished frame)."""
@@ -116,7 +133,34 @@ def campaign_labeler(
         landcover_scheme=landcover_scheme,
         settings=settings,
         mesh_spec=mesh_spec_from_config(campaign.config),
+        sigmas=pose_sigmas(campaign.config),
     )
+
+
+def refine_with_safeguards(
+    refiner: LabelRefiner,
+    image8: np.ndarray,
+    projected: np.ndarray,
+    regions: np.ndarray,
+    protection: Protection | None = Protection(),  # noqa: B008 - frozen, immutable
+) -> tuple[np.ndarray, np.ndarray | None, int, tuple[int, ...]]:
+    """Refine, with the safeguards of :mod:`autoseg.refine.regions` unless ``protection`` is None.
+
+    A voting refiner's segments vote per region; every refiner's output is then protected.
+
+    Returns:
+        ``(labels, purity, crossed, restored)``: purity is None for refiners that do not vote.
+    """
+    guard = protection is not None
+    purity = None
+    if isinstance(refiner, VoteRefiner):
+        refined, purity = refiner.refine_with_purity(image8, projected, regions if guard else None)
+    else:
+        refined = refiner.refine(image8, projected)
+    if protection is None:
+        return refined, purity, 0, ()
+    p = protect(projected, refined, regions, protection)
+    return p.labels, purity, p.crossed, p.restored
 
 
 @dataclass
@@ -151,6 +195,8 @@ class LabeledFrame:
             not vote).
         crossed: pixels the region safeguard gave back their projected label.
         restored: class ids the keep-a-class safeguard gave back their projected pixels.
+        confidence: uint8 ``(H, W)`` estimated probability x 255 that ``refined`` is right
+            (:mod:`autoseg.confidence`).
     """
 
     thermal8: np.ndarray
@@ -162,6 +208,7 @@ class LabeledFrame:
     purity: np.ndarray | None = None
     crossed: int = 0
     restored: tuple[int, ...] = ()
+    confidence: np.ndarray | None = None
 
 
 class FrameLabeler:
@@ -178,8 +225,13 @@ class FrameLabeler:
         settings: LabelSettings,
         mesh_spec: MeshSpec | None = None,
         refiner: LabelRefiner | None = None,
+        sigmas: PoseSigmas | None = None,
     ) -> None:
-        """Create the renderer and the refiner (the expensive, reusable parts)."""
+        """Create the renderer and the refiner (the expensive, reusable parts).
+
+        ``sigmas``: the pose log's expected errors for the confidence maps (default: the
+        documented defaults of :mod:`autoseg.confidence`).
+        """
         self.terrain = terrain
         self.camera = camera
         self.mount = mount
@@ -195,6 +247,8 @@ class FrameLabeler:
             self.choice = RefinerChoice(settings.refiner, refiner.name, "given to the labeler")
         self.refiner = refiner
         self.protection = Protection()
+        self.sigmas = sigmas or PoseSigmas()
+        self.confidence_model = model_for(settings.class_set)
         self.renderer = LabelRenderer(camera)
 
     def render(self, pose: FramePose) -> Projection:
@@ -222,23 +276,14 @@ class FrameLabeler:
     def refine(
         self, image8: np.ndarray, projected: np.ndarray, regions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray | None, int, tuple[int, ...]]:
-        """Refine, then apply the safeguards (unless the settings turn them off).
-
-        Returns:
-            ``(labels, purity, crossed, restored)``: purity is None for refiners that do not vote.
-        """
-        guard = self.settings.safeguards
-        purity = None
-        if isinstance(self.refiner, VoteRefiner):
-            refined, purity = self.refiner.refine_with_purity(
-                image8, projected, regions if guard else None
-            )
-        else:
-            refined = self.refiner.refine(image8, projected)
-        if not guard:
-            return refined, purity, 0, ()
-        p = protect(projected, refined, regions, self.protection)
-        return p.labels, purity, p.crossed, p.restored
+        """:func:`refine_with_safeguards` with this labeler's refiner and settings."""
+        return refine_with_safeguards(
+            self.refiner,
+            image8,
+            projected,
+            regions,
+            self.protection if self.settings.safeguards else None,
+        )
 
     def label(self, frame: np.ndarray, pose: FramePose) -> LabeledFrame:
         """Label one raw thermal frame taken at ``pose``."""
@@ -255,7 +300,21 @@ class FrameLabeler:
         t2 = time.perf_counter()
         refined, purity, crossed, restored = self.refine(image8, proj.projected, proj.regions)
         t3 = time.perf_counter()
-        timings.update(preprocess_s=t1 - t0, refine_s=t3 - t2, total_s=t3 - t0)
+        confidence = confidence_map(
+            proj.projected,
+            refined,
+            regions=proj.regions,
+            depth=proj.depth,
+            purity=purity,
+            focal_px=0.5 * (self.camera.fx + self.camera.fy),
+            sigmas=self.sigmas,
+            model=self.confidence_model,
+            landcover_m=abs(self.terrain.landcover_transform.a),
+        )
+        t4 = time.perf_counter()
+        timings.update(
+            preprocess_s=t1 - t0, refine_s=t3 - t2, confidence_s=t4 - t3, total_s=t4 - t0
+        )
         return LabeledFrame(
             image8,
             proj.projected,
@@ -266,6 +325,7 @@ class FrameLabeler:
             purity,
             crossed,
             restored,
+            confidence,
         )
 
     def close(self) -> None:
@@ -290,6 +350,8 @@ class FrameOutcome:
     confusion_projected: list[list[int]] | None = None
     confusion_refined: list[list[int]] | None = None
     timings: dict[str, float] = field(default_factory=dict)
+    confidence_histogram: list[list[int]] | None = None
+    restored: list[int] = field(default_factory=list)
 
     def matrices(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The confusion matrices as arrays (None without ground truth)."""
@@ -353,19 +415,38 @@ def label_frames(
             try:
                 raw = thermal.read_frame(frame.path)
                 result = labeler.label(raw, pose)
+                assert result.confidence is not None
+                written = result.refined
+                threshold = labeler.settings.ignore_below
+                if threshold is not None:
+                    written = ignore_below(result.refined, result.confidence, threshold)
                 write_label_png(layout.projected(trajectory, frame.stem), result.projected, scheme)
-                write_label_png(layout.labels(trajectory, frame.stem), result.refined, scheme)
+                write_label_png(layout.labels(trajectory, frame.stem), written, scheme)
+                write_png_gray(layout.confidence(trajectory, frame.stem), result.confidence)
                 write_png_rgb(
                     layout.overlay(trajectory, frame.stem),
-                    overlay(result.thermal8, result.refined, scheme),
+                    overlay(result.thermal8, written, scheme),
                 )
-                cp = cr = None
+                cp = cr = hist = None
                 if truth_lut is not None:
                     truth = _read_truth(frame, truth_lut, result.refined.shape)
                     if truth is not None:
                         cp = confusion_matrix(result.projected, truth, n).tolist()
                         cr = confusion_matrix(result.refined, truth, n).tolist()
-                outcome = FrameOutcome(trajectory, frame.stem, "done", None, cp, cr, result.timings)
+                        hist = confidence_histogram(
+                            result.confidence, result.refined == truth, truth != IGNORE
+                        ).tolist()
+                outcome = FrameOutcome(
+                    trajectory,
+                    frame.stem,
+                    "done",
+                    None,
+                    cp,
+                    cr,
+                    result.timings,
+                    hist,
+                    list(result.restored),
+                )
                 write_json(record, {**asdict(outcome), "fingerprint": fingerprint})
             except Exception as exc:  # one bad frame never stops the batch
                 reason = f"{frame.path}: {type(exc).__name__}: {exc}"

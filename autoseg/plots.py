@@ -1,4 +1,4 @@
-"""Figures for reports and MLflow: a confusion-matrix plot and per-frame mIoU curves.
+"""Figures for reports and MLflow: confusion matrix, per-frame mIoU, confidence coverage, reliability.
 
 Figures are drawn with matplotlib's object API on an Agg canvas (no pyplot, no display, no global
 state), so they work in worker processes and headless CI. Output is PNG bytes, or a file written
@@ -149,4 +149,82 @@ def per_frame_miou_plot(
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     ax.set_title(title or "per-frame mIoU")
+    return _finish(fig, path)
+
+
+def coverage_plot(
+    curves: dict[str, dict[str, Sequence[float]]],
+    path: str | Path | None = None,
+    *,
+    title: str | None = None,
+    marks: Sequence[float] = (0.8,),
+) -> bytes | None:
+    """Kept-pixel accuracy against coverage, one line per curve (e.g. campaign, trajectories).
+
+    Args:
+        curves: name -> ``{"coverage": [...], "accuracy": [...]}`` (the ``coverage_curve`` of
+            :func:`autoseg.metrics.confidence_summary`); None accuracies leave gaps.
+        path: write the PNG here (atomically) instead of returning it.
+        title: figure title.
+        marks: coverages marked by a vertical line.
+
+    Returns:
+        The PNG bytes, or None when ``path`` is given.
+    """
+    fig = Figure(figsize=(6.0, 4.0), layout="constrained")
+    ax = fig.add_subplot()
+    for i, (name, c) in enumerate(curves.items()):
+        cov = np.asarray(c["coverage"], dtype=np.float64)
+        acc = np.asarray([np.nan if v is None else v for v in c["accuracy"]], dtype=np.float64)
+        if cov.shape != acc.shape:
+            raise ValueError(f"curve {name!r}: {cov.size} coverages, {acc.size} accuracies")
+        ax.plot(cov, acc, marker="." if i == 0 else None, lw=2.0 if i == 0 else 1.0, label=name)
+    for m in marks:
+        ax.axvline(m, color="grey", ls=":", lw=1)
+    ax.set_xlim(0.0, 1.0)
+    ax.set_xlabel("coverage (share of pixels kept, most confident first)")
+    ax.set_ylabel("accuracy of kept pixels")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize="small")
+    ax.set_title(title or "accuracy against coverage")
+    return _finish(fig, path)
+
+
+def reliability_plot(
+    bins: Sequence[dict],
+    path: str | Path | None = None,
+    *,
+    title: str | None = None,
+    ece: float | None = None,
+) -> bytes | None:
+    """Reliability diagram: observed accuracy against predicted confidence, per bin.
+
+    Args:
+        bins: the ``bins`` of :func:`autoseg.metrics.reliability` (``lo``, ``hi``, ``predicted``,
+            ``observed``, ``pixels``).
+        path: write the PNG here (atomically) instead of returning it.
+        title: figure title.
+        ece: the expected calibration error, shown in the legend.
+
+    Returns:
+        The PNG bytes, or None when ``path`` is given.
+    """
+    fig = Figure(figsize=(5.0, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    ax.plot([0, 1], [0, 1], color="grey", ls="--", lw=1, label="perfect calibration")
+    if bins:
+        lo = np.array([b["lo"] for b in bins])
+        hi = np.array([b["hi"] for b in bins])
+        obs = np.array([b["observed"] for b in bins])
+        pred = np.array([b["predicted"] for b in bins])
+        ax.bar(lo, obs, width=hi - lo, align="edge", alpha=0.5, edgecolor="k", label="observed")
+        label = "mean predicted" + ("" if ece is None else f" (ECE {ece:.3f})")
+        ax.plot(pred, obs, marker="o", color="C3", lw=1, label=label)
+    ax.set_xlim(0.0, 1.0)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel("predicted confidence")
+    ax.set_ylabel("observed accuracy")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize="small")
+    ax.set_title(title or "reliability of the confidence maps")
     return _finish(fig, path)

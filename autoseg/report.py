@@ -200,6 +200,12 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
         if isinstance(summary, dict):
             cards.append((f"{kind} mIoU (dataset)", summary.get("dataset_miou")))
             cards.append((f"{kind} mIoU (trajectory-avg)", summary.get("trajectory_averaged_miou")))
+    conf = metrics.get("confidence")
+    if isinstance(conf, dict):
+        cards.append(
+            ("kept-pixel accuracy at 80 % coverage", conf["accuracy_at_coverage"].get("0.80"))
+        )
+        cards.append(("confidence calibration error (ECE)", conf["reliability"].get("ece")))
     parts.append(
         '<div class="cards" id="summary">'
         + "".join(
@@ -244,6 +250,23 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
     for kind in ("projected", "refined"):
         parts.append(
             _figure(out, layout.confusion_plot(kind), f"confusion matrix, {kind} labels", embed)
+        )
+    if isinstance(conf, dict):
+        parts.append(
+            _figure(
+                out,
+                layout.coverage_plot,
+                "confidence: accuracy of the kept pixels against coverage (most confident first)",
+                embed,
+            )
+        )
+        parts.append(
+            _figure(
+                out,
+                layout.reliability_plot,
+                "confidence: reliability diagram (predicted against observed accuracy)",
+                embed,
+            )
         )
     parts.append("</div>")
     for r in rows:

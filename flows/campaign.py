@@ -83,6 +83,7 @@ def campaign_flow(
     refiner_options: dict | None = None,
     sources: dict | None = None,
     dask_address: str | None = None,
+    ignore_below: float | None = None,
 ) -> dict:
     """Label a field campaign's thermal frames and evaluate them against ground truth.
 
@@ -104,6 +105,9 @@ def campaign_flow(
             {"provider": "planetary-computer", "collection": "io-lulc-annual-v02"}}``.
         dask_address: run frame batches on this Dask cluster (``tcp://host:8786``) instead of
             local threads; workers must see the campaign, output and cache folders.
+        ignore_below: write 255 (ignore) into the labels where the confidence map is below this
+            probability; metrics stay those of the full labels (``confidence/<stem>.png`` and
+            the coverage curve say what ignoring costs).
     """
     logger = get_run_logger()
     campaign_dir = str(campaign_root(campaign))
@@ -123,9 +127,16 @@ def campaign_flow(
     refiner = choice.name
     if refiner == "sam":  # SAM's masks are cached apart from the vote (see docs/sam.md)
         options.setdefault("cache_dir", str(runtime.cache_dir() / "sam-masks"))
-    settings = LabelSettings(refiner=refiner, class_set=class_set, refiner_options=options)
+    settings = LabelSettings(
+        refiner=refiner, class_set=class_set, refiner_options=options, ignore_below=ignore_below
+    )
     fingerprint = settings.fingerprint(extra=manifest_hash(campaign_dir) + terrain_dir)
-    settings_dict = {"refiner": refiner, "class_set": class_set, "refiner_options": options}
+    settings_dict = {
+        "refiner": refiner,
+        "class_set": class_set,
+        "refiner_options": options,
+        "ignore_below": ignore_below,
+    }
 
     experiment = experiment or camp.config.name
     parent = None
@@ -211,6 +222,13 @@ def campaign_flow(
         for kind in ("projected", "refined"):
             if kind in result:
                 metrics.update(metric_names(result[kind], kind, class_set))
+        if "confidence" in result:
+            conf = result["confidence"]
+            for cov, acc in conf["accuracy_at_coverage"].items():
+                if acc is not None:
+                    metrics[f"kept_accuracy_{class_set}_at_{cov}"] = acc
+            if conf["reliability"]["ece"] is not None:
+                metrics[f"confidence_ece_{class_set}"] = conf["reliability"]["ece"]
         tracking.log_metrics(parent, metrics)
         files = [
             layout.metrics,
@@ -218,6 +236,8 @@ def campaign_flow(
             layout.legend,
             layout.confusion_plot("projected"),
             layout.confusion_plot("refined"),
+            layout.coverage_plot,
+            layout.reliability_plot,
         ]
         tracking.log_artifacts(parent, files)
         for t in ids:  # one folder per trajectory, so the strips do not overwrite each other

@@ -10,10 +10,21 @@ from prefect.cache_policies import NO_CACHE
 
 from autoseg import classes, thermal
 from autoseg.layout import OutputLayout
-from autoseg.metrics import ConfusionAccumulator, mean_iou, summarize
+from autoseg.metrics import (
+    CONFIDENCE_LEVELS,
+    ConfusionAccumulator,
+    confidence_summary,
+    mean_iou,
+    summarize,
+)
 from autoseg.outputs import read_label_png, sample_strip, write_json, write_png_rgb
 from autoseg.pipeline import FrameOutcome
-from autoseg.plots import confusion_matrix_figure, per_frame_miou_plot
+from autoseg.plots import (
+    confusion_matrix_figure,
+    coverage_plot,
+    per_frame_miou_plot,
+    reliability_plot,
+)
 
 
 def metric_names(summary: dict, kind: str, class_set: str, *, per_class: bool = True) -> dict:
@@ -40,6 +51,17 @@ def accumulate(outcomes: list[FrameOutcome], num_classes: int) -> dict[str, Conf
             acc["projected"].add_matrix(cp)
             acc["refined"].add_matrix(cr)
     return acc
+
+
+def confidence_histogram_of(outcomes: list[FrameOutcome]) -> np.ndarray | None:
+    """The confidence histograms of ``outcomes`` summed (None if no frame has one)."""
+    hists = [np.asarray(o.confidence_histogram) for o in outcomes if o.confidence_histogram]
+    if not hists:
+        return None
+    total = np.zeros((CONFIDENCE_LEVELS, 2), dtype=np.int64)
+    for h in hists:
+        total += h
+    return total
 
 
 @task(name="report-trajectory", cache_policy=NO_CACHE)
@@ -92,6 +114,12 @@ def report_trajectory_task(
             title=f"{trajectory_id}: mIoU per frame ({class_set})",
         )
         summary["confusion"] = {k: acc[k].matrix.tolist() for k in acc}
+        hist = confidence_histogram_of(with_truth)
+        if hist is not None:
+            summary["confidence"] = confidence_summary(hist)
+    restored = sorted({c for o in done for c in o.restored})
+    if restored:
+        summary["restored_classes"] = [scheme.name_of(c) for c in restored if c in scheme.ids]
     if done:
         camp = runtime.campaign(campaign_dir)
         traj = next(t for t in camp.trajectories if t.id == trajectory_id)
@@ -156,4 +184,25 @@ def report_campaign_task(
                 path=layout.confusion_plot(kind),
                 title=f"{kind} labels ({class_set})",
             )
+    hists = {
+        t["trajectory"]: t["confidence"]["histogram"] for t in trajectories if "confidence" in t
+    }
+    if hists:
+        total = np.sum([np.asarray(h, dtype=np.int64) for h in hists.values()], axis=0)
+        result["confidence"] = confidence_summary(total)
+        curves = {"campaign": result["confidence"]["coverage_curve"]}
+        for tid, h in hists.items():
+            curves[tid] = confidence_summary(np.asarray(h))["coverage_curve"]
+        coverage_plot(
+            curves,
+            layout.coverage_plot,
+            title=f"kept-pixel accuracy against coverage ({class_set}, {refiner})",
+        )
+        rel = result["confidence"]["reliability"]
+        reliability_plot(
+            rel["bins"],
+            layout.reliability_plot,
+            ece=rel["ece"],
+            title=f"reliability of the confidence maps ({class_set}, {refiner})",
+        )
     return result  # the flow writes OUT/metrics.json once it has added run-level fields

@@ -129,3 +129,42 @@ def test_accumulator_merge_and_add_matrix():
         acc_a.add_matrix(np.zeros((3, 4)))
     with pytest.raises(ValueError, match="classes"):
         summarize({"A": np.zeros((3, 4), int)}, ["water", "land"])
+
+
+def test_confidence_histogram_coverage_curve_and_reliability_hand_computed():
+    from autoseg.metrics import (
+        accuracy_at_coverage,
+        confidence_histogram,
+        confidence_summary,
+        coverage_curve,
+        reliability,
+    )
+
+    conf = np.array([[255, 255, 204, 204], [102, 102, 0, 0]], dtype=np.uint8)
+    correct = np.array([[1, 1, 1, 0], [1, 0, 0, 0]], dtype=bool)
+    valid = np.ones((2, 4), dtype=bool)
+    valid[1, 3] = False  # no ground truth: not counted
+    hist = confidence_histogram(conf, correct, valid)
+    assert hist.shape == (256, 2) and hist.sum() == 7
+    assert hist[255].tolist() == [0, 2] and hist[204].tolist() == [1, 1]
+    curve = coverage_curve(hist)
+    np.testing.assert_allclose(curve["threshold"], [1.0, 0.8, 0.4, 0.0])
+    np.testing.assert_allclose(curve["coverage"], [2 / 7, 4 / 7, 6 / 7, 1.0])
+    np.testing.assert_allclose(curve["accuracy"], [1.0, 3 / 4, 4 / 6, 4 / 7])
+    # keeping 3 of 7 pixels: both at 255 (right) and half of the two at 204 (one right of two)
+    assert accuracy_at_coverage(hist, 3 / 7) == pytest.approx((2 + 0.5) / 3)
+    assert accuracy_at_coverage(hist, 1.0) == pytest.approx(4 / 7)
+    rel = reliability(hist, bins=5)
+    by_lo = {round(b["lo"], 1): b for b in rel["bins"]}
+    assert by_lo[0.8]["pixels"] == 4 and by_lo[0.8]["observed"] == pytest.approx(3 / 4)
+    assert by_lo[0.8]["predicted"] == pytest.approx((2 * 1.0 + 2 * 0.8) / 4)
+    assert by_lo[0.0]["observed"] == 0.0 and by_lo[0.4]["observed"] == 0.5
+    expected_ece = (4 * abs(0.9 - 0.75) + 2 * abs(0.4 - 0.5) + 1 * 0.0) / 7
+    assert rel["ece"] == pytest.approx(expected_ece)
+    summary = confidence_summary(hist)
+    assert summary["pixels"] == 7 and summary["accuracy"] == pytest.approx(4 / 7)
+    assert len(summary["coverage_curve"]["coverage"]) == 20
+    with pytest.raises(ValueError, match="uint8"):
+        confidence_histogram(conf.astype(np.int32), correct)
+    with pytest.raises(ValueError, match="coverage must"):
+        accuracy_at_coverage(hist, 0.0)

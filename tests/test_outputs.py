@@ -175,3 +175,20 @@ def test_sample_strip_layout():
     np.testing.assert_array_equal(strip[20, 3 * (w + 4) + 10], [120, 120, 120])
     assert (strip[:16] < 128).any()  # captions drawn
     assert sample_strip(thermal, proj, ref, None, CM6).shape == (h + 16, 3 * w + 2 * 4, 3)
+
+
+def test_grey_png_round_trip_and_frame_completeness(tmp_path):
+    from autoseg.layout import OutputLayout
+    from autoseg.outputs import read_png_gray, write_png_gray
+
+    values = np.arange(256, dtype=np.uint8).reshape(16, 16)
+    layout = OutputLayout(tmp_path)
+    write_png_gray(layout.confidence("t", "f"), values)
+    np.testing.assert_array_equal(read_png_gray(layout.confidence("t", "f")), values)
+    with pytest.raises(ValueError, match="uint8"):
+        write_png_gray(tmp_path / "x.png", values.astype(np.float32))
+    for path in (layout.projected("t", "f"), layout.labels("t", "f"), layout.overlay("t", "f")):
+        write_png_gray(path, values)
+    assert layout.frame_complete("t", "f")
+    layout.confidence("t", "f").unlink()
+    assert not layout.frame_complete("t", "f")  # a frame without its confidence map is redone

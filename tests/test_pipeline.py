@@ -155,3 +155,40 @@ def test_labeler_keeps_the_sky_and_terrain_apart_and_says_which_refiner(setup):
     with make("auto") as labeler:
         assert labeler.choice.requested == "auto" and labeler.choice.name == "crf"
         assert "no SAM checkpoint" in labeler.choice.reason
+
+
+def test_confidence_maps_are_written_informative_and_ignore_below_blanks_labels(setup, tmp_path):
+    camp, traj, poses, _ = setup
+    from autoseg.outputs import read_png_gray
+
+    terrain, meta = load_prepared_terrain(prepare_terrain(camp, tmp_path / "cache"))
+    layout = OutputLayout(tmp_path / "out")
+    lut = camp.config.labels.lookup_table("cm3")
+    settings = LabelSettings(refiner="felzenszwalb", class_set="cm3", ignore_below=0.7)
+    frames = traj.frames[:2]
+    with campaign_labeler(camp, terrain, meta["landcover_scheme"], settings) as labeler:
+        outcomes = label_frames(
+            labeler, traj.id, frames, poses[:2], layout, truth_lut=lut, fingerprint="c"
+        )
+    assert [o.status for o in outcomes] == ["done", "done"]
+    right, wrong = [], []
+    for frame, o in zip(frames, outcomes, strict=True):
+        conf = read_png_gray(layout.confidence(traj.id, frame.stem))
+        labels = read_label_png(layout.labels(traj.id, frame.stem))
+        projected = read_label_png(layout.projected(traj.id, frame.stem))
+        assert conf.shape == labels.shape == (128, 160)
+        low = conf < 0.7 * 255
+        assert low.any() and (~low).any()
+        assert (labels[low] == 255).all() and (labels[~low] != 255).all()
+        if (projected == 255).any():  # filled by the vote: less sure than the frame's median
+            assert np.median(conf[projected == 255]) < np.median(conf)
+        hist = np.asarray(o.confidence_histogram)
+        truth = lut[read_label_png(frame.label_path)]
+        assert hist.shape == (256, 2) and hist.sum() == (truth != 255).sum()
+        assert "confidence_s" in o.timings
+        right.append(hist[:, 1])
+        wrong.append(hist[:, 0])
+    right, wrong = np.sum(right, axis=0), np.sum(wrong, axis=0)
+    high = right[180:].sum() / max(right[180:].sum() + wrong[180:].sum(), 1)
+    lowacc = right[:120].sum() / max(right[:120].sum() + wrong[:120].sum(), 1)
+    assert high > lowacc + 0.2  # confident pixels are right far more often

@@ -54,3 +54,22 @@ def test_per_frame_miou_plot(tmp_path):
     assert (tmp_path / "m.png").read_bytes() == a
     with pytest.raises(ValueError, match="one mIoU per frame"):
         per_frame_miou_plot(ids, proj[:3], ref)
+
+
+def test_coverage_and_reliability_plots(tmp_path):
+    from autoseg.metrics import confidence_histogram, confidence_summary
+    from autoseg.plots import coverage_plot, reliability_plot
+
+    rng = np.random.default_rng(3)
+    conf = rng.integers(0, 256, (50, 50)).astype(np.uint8)
+    summary = confidence_summary(confidence_histogram(conf, rng.random((50, 50)) < conf / 255))
+    png = coverage_plot({"campaign": summary["coverage_curve"]})
+    assert png.startswith(b"\x89PNG") and png == coverage_plot(
+        {"campaign": summary["coverage_curve"]}
+    )
+    rel = summary["reliability"]
+    reliability_plot(rel["bins"], tmp_path / "r.png", ece=rel["ece"])
+    assert (tmp_path / "r.png").read_bytes().startswith(b"\x89PNG")
+    assert reliability_plot([]).startswith(b"\x89PNG")  # no bins: an empty diagram
+    with pytest.raises(ValueError, match="coverages"):
+        coverage_plot({"x": {"coverage": [0.1, 0.2], "accuracy": [0.9]}})

@@ -14,7 +14,13 @@ import pytest
 
 from autoseg import classes
 from autoseg.layout import OutputLayout
-from autoseg.metrics import confusion_matrix, mean_iou, summarize
+from autoseg.metrics import (
+    confidence_histogram,
+    confidence_summary,
+    confusion_matrix,
+    mean_iou,
+    summarize,
+)
 from autoseg.outputs import sample_strip, write_json, write_png_rgb
 from autoseg.plots import per_frame_miou_plot
 from autoseg.report import render_report, write_report
@@ -69,6 +75,9 @@ def _trajectory(
     }
     for kind in mats:
         summary[kind] = summarize({tid: mats[kind]}, scheme.names)["trajectories"][tid]
+    conf = rng.integers(0, 256, (64, 64)).astype(np.uint8)
+    right = rng.random((64, 64)) < conf / 255.0  # a calibrated confidence
+    summary["confidence"] = confidence_summary(confidence_histogram(conf, right))
     write_json(layout.trajectory_metrics(tid), summary)
     return summary
 
@@ -169,6 +178,17 @@ def test_table_holds_every_trajectory_with_its_numbers(run_out):
     assert not page.scripts_src and not page.links  # nothing to fetch
 
 
+def test_confidence_plots_and_cards_are_in_the_report(run_out):
+    out, _, result = run_out
+    page = render_report(out)
+    assert 'src="coverage.png"' in page and 'src="reliability.png"' in page
+    assert "kept-pixel accuracy at 80 % coverage" in page
+    conf = result["confidence"]
+    assert conf["pixels"] == 3 * 64 * 64
+    assert conf["reliability"]["ece"] < 0.05  # the fixture's confidence is calibrated
+    assert conf["accuracy_at_coverage"]["0.80"] > conf["accuracy"]
+
+
 def test_the_refiner_choice_and_its_reason_are_shown(run_out):
     out, _, _ = run_out
     page = render_report(out)
@@ -186,6 +206,8 @@ def test_images_are_relative_and_exist_and_text_is_escaped(run_out):
             "legend.png",
             "confusion_projected.png",
             "confusion_refined.png",
+            "coverage.png",
+            "reliability.png",
             "t-a/per_frame_miou.png",
             "t-a/samples.png",
             "t-b/per_frame_miou.png",
@@ -205,7 +227,7 @@ def test_embedded_copy_stands_alone(run_out, tmp_path):
     path = write_report(out, embed=True, path=tmp_path / "alone.html")
     page = _Page()
     page.feed(path.read_text())
-    assert len(page.imgs) == 9
+    assert len(page.imgs) == 11
     for src in page.imgs:
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:4] == b"\x89PNG"
@@ -251,7 +273,7 @@ def test_renders_and_sorts_in_chromium(run_out, capsys):
             page.evaluate("Array.from(document.images).forEach(i => i.loading = 'eager')")
             page.wait_for_function("Array.from(document.images).every(i => i.complete)")
             widths = page.eval_on_selector_all("img", "els => els.map(e => e.naturalWidth)")
-            assert len(widths) == 9 and min(widths) > 0
+            assert len(widths) == 11 and min(widths) > 0
             assert all(u.startswith("file://") for u in requests)
 
             def column(i):
