@@ -101,7 +101,12 @@ def boundary_distance(labels: np.ndarray) -> np.ndarray:
     edges = class_boundaries(labels)
     if not edges.any():
         return np.full(labels.shape, float(max(labels.shape)), dtype=np.float32)
-    return distance_transform_edt(~edges).astype(np.float32)
+    try:
+        import cv2
+    except ImportError:  # scipy's exact transform, about 8x slower
+        return distance_transform_edt(~edges).astype(np.float32)
+    # OpenCV's exact Euclidean transform (DIST_MASK_PRECISE) of the non-boundary pixels
+    return cv2.distanceTransform((~edges).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
 
 
 def expected_pixel_error(

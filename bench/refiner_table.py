@@ -1,13 +1,17 @@
-"""Projected vs refined mIoU per refiner and class set on a generated campaign (the docs table).
+"""Projected vs refined mIoU per refiner and class set on a generated campaign (the docs tables).
 
-Each frame is rendered once; the projection is mapped to CM-6, CM-5 and CM-3, each mask generator
-segments the preprocessed frame once, and the vote runs per class set, so the table costs one
-render and one segmentation per frame and refiner. Run from the repository root:
+Each frame is rendered once; the projection is mapped to CM-6, CM-5 and CM-3. Each refiner spec
+segments the preprocessed frame once (mask generators) and votes per class set, with and without
+the safeguards of autoseg/refine/regions.py (``guarded`` / ``plain`` rows); label refiners (crf)
+run per class set and are then protected. For every guarded refiner the confidence maps are
+scored too (kept-pixel accuracy at 80 % coverage, ECE). Run from the repository root:
 
-    .venv/bin/python bench/refiner_table.py --preset demo --seed 0        # generates if needed
-    .venv/bin/python bench/refiner_table.py --campaign demo/campaign
+    .venv/bin/python bench/refiner_table.py --campaign /tmp/h10/demo
+    .venv/bin/python bench/refiner_table.py --campaign /tmp/h10/tune --sets cm6 \\
+        --refiners "slic,slic:n_segments=400,felzenszwalb,felzenszwalb:scale=1000" --no-confidence
 
-Prints a markdown table (dataset mIoU / trajectory-averaged mIoU) and per-stage times.
+A refiner spec is ``name`` or ``name:key=value;key=value`` (YAML scalars). Prints markdown tables
+(dataset mIoU / trajectory-averaged mIoU) and the median seconds per frame of every step.
 """
 
 from __future__ import annotations
@@ -18,106 +22,160 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from autoseg import classes, thermal
 from autoseg.campaign import load_campaign
-from autoseg.metrics import ConfusionAccumulator, summarize
+from autoseg.confidence import confidence_map, model_for, pose_sigmas
+from autoseg.metrics import (
+    ConfusionAccumulator,
+    accuracy_at_coverage,
+    confidence_histogram,
+    reliability,
+    summarize,
+)
 from autoseg.outputs import read_label_png
-from autoseg.pipeline import LabelSettings, camera_from_config, campaign_labeler, frame_poses
-from autoseg.refine.base import MaskGenerator, vote
-from autoseg.refine.registry import VoteRefiner, make_refiner
+from autoseg.pipeline import LabelSettings, campaign_labeler, frame_poses
+from autoseg.refine.base import vote_with_purity
+from autoseg.refine.regions import Protection, protect, split_segments
+from autoseg.refine.registry import VoteRefiner, make_refiner, resolve_refiner
 from autoseg.site import load_prepared_terrain, prepare_terrain
 
-SETS = ("cm6", "cm5", "cm3")
+
+def parse_spec(spec: str) -> tuple[str, str, dict]:
+    """``"slic:n_segments=400"`` -> (label, name, options)."""
+    name, _, rest = spec.partition(":")
+    options = {}
+    for item in filter(None, rest.split(";")):
+        key, _, value = item.partition("=")
+        options[key.strip()] = yaml.safe_load(value)
+    return spec, name, options
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--campaign", type=Path, help="campaign folder (default: generate one)")
-    parser.add_argument("--preset", default="small")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--refiners", default="none,slic,felzenszwalb,crf")
+    parser.add_argument("--campaign", type=Path, required=True)
+    parser.add_argument("--refiners", default="slic,felzenszwalb,crf")
+    parser.add_argument("--sets", default="cm6,cm5,cm3")
     parser.add_argument("--max-frames", type=int, default=0, help="per trajectory, 0 = all")
+    parser.add_argument("--no-confidence", action="store_true")
     args = parser.parse_args()
+    sets = args.sets.split(",")
 
     work = Path(tempfile.mkdtemp(prefix="autoseg-table-"))
-    campaign = args.campaign
-    if campaign is None:
-        from autoseg.synth import generate_campaign
-
-        campaign = generate_campaign(work / "campaign", seed=args.seed, preset=args.preset).parent
-    camp = load_campaign(campaign)
+    camp = load_campaign(args.campaign)
     terrain, meta = load_prepared_terrain(prepare_terrain(camp, work / "cache"))
-    camera, mount = camera_from_config(camp.config)
-    refiners = args.refiners.split(",")
-    # mask generators segment once per frame and vote per class set; label refiners (crf) run per set
-    generators = {}
-    for name in refiners:
-        r = make_refiner(name)
-        generators[name] = r.generator if isinstance(r, VoteRefiner) else r
-    truth_luts = {cs: camp.config.labels.lookup_table(cs) for cs in SETS}
-    down = {cs: classes.lookup_table("cm6", cs) for cs in SETS}
+    sigmas = pose_sigmas(camp.config)
+    specs = [parse_spec(s) for s in args.refiners.split(",")]
+    built = {label: make_refiner(name, **opts) for label, name, opts in specs}
+    truth_luts = {cs: camp.config.labels.lookup_table(cs) for cs in sets}
+    down = {cs: classes.lookup_table("cm6", cs) for cs in sets}
+    models = {cs: model_for(cs) for cs in sets}
+    rows = ["projected"] + [f"{label} {g}" for label, _, _ in specs for g in ("plain", "guarded")]
     acc = {
         (r, cs, t.id): ConfusionAccumulator(classes.scheme(cs).num_classes)
-        for r in ["projected", *refiners]
-        for cs in SETS
+        for r in rows
+        for cs in sets
         for t in camp.trajectories
     }
-    times: dict[str, list[float]] = {"project": [], **{r: [] for r in refiners}}
-    with campaign_labeler(
-        camp, terrain, meta["landcover_scheme"], LabelSettings(refiner="none", class_set="cm6")
-    ) as labeler:
+    hists = {(label, cs): np.zeros((256, 2), np.int64) for label, _, _ in specs for cs in sets}
+    times: dict[str, list[float]] = {"render": [], "safeguards": [], "confidence": []}
+    times.update({label: [] for label, _, _ in specs})
+    protection = Protection()
+    settings = LabelSettings(refiner="none", class_set="cm6")
+    with campaign_labeler(camp, terrain, meta["landcover_scheme"], settings) as labeler:
+        focal = 0.5 * (labeler.camera.fx + labeler.camera.fy)
+        res = abs(terrain.landcover_transform.a)
         for traj in camp.trajectories:
             frames = traj.frames[: args.max_frames or None]
             poses = frame_poses(camp, traj, frames, terrain)
             for frame, pose in zip(frames, poses, strict=True):
                 image8 = thermal.preprocess(thermal.read_frame(frame.path))
                 t0 = time.perf_counter()
-                projected6, _ = labeler.project(pose)
-                times["project"].append(time.perf_counter() - t0)
+                proj = labeler.render(pose)
+                times["render"].append(time.perf_counter() - t0)
                 raw_truth = read_label_png(frame.label_path)
-                projected = {cs: down[cs][projected6] for cs in SETS}
-                truth = {cs: truth_luts[cs][raw_truth] for cs in SETS}
-                for cs in SETS:
+                projected = {cs: down[cs][proj.projected] for cs in sets}
+                truth = {cs: truth_luts[cs][raw_truth] for cs in sets}
+                for cs in sets:
                     acc[("projected", cs, traj.id)].update(projected[cs], truth[cs])
-                for name, gen in generators.items():
+                for label, _, _ in specs:
+                    refiner = built[label]
                     t0 = time.perf_counter()
-                    if isinstance(gen, MaskGenerator):
-                        segments = gen.generate(image8)
-                        refined = {cs: vote(projected[cs], segments) for cs in SETS}
+                    out = {}
+                    if isinstance(refiner, VoteRefiner):
+                        segments = refiner.generator.generate(image8)
+                        split = split_segments(segments, proj.regions)
+                        for cs in sets:
+                            plain, _ = vote_with_purity(projected[cs], segments)
+                            guarded, purity = vote_with_purity(projected[cs], split)
+                            out[cs] = (plain, guarded, purity)
                     else:
-                        refined = {cs: gen.refine(image8, projected[cs]) for cs in SETS}
-                    times[name].append(time.perf_counter() - t0)
-                    for cs in SETS:
-                        acc[(name, cs, traj.id)].update(refined[cs], truth[cs])
-    n_frames = len(times["project"])
+                        for cs in sets:
+                            plain = refiner.refine(image8, projected[cs])
+                            out[cs] = (plain, plain, None)
+                    times[label].append(time.perf_counter() - t0)
+                    for cs in sets:
+                        plain, guarded, purity = out[cs]
+                        t0 = time.perf_counter()
+                        guarded = protect(projected[cs], guarded, proj.regions, protection).labels
+                        times["safeguards"].append(time.perf_counter() - t0)
+                        acc[(f"{label} plain", cs, traj.id)].update(plain, truth[cs])
+                        acc[(f"{label} guarded", cs, traj.id)].update(guarded, truth[cs])
+                        if args.no_confidence:
+                            continue
+                        t0 = time.perf_counter()
+                        conf = confidence_map(
+                            projected[cs],
+                            guarded,
+                            regions=proj.regions,
+                            depth=proj.depth,
+                            purity=purity,
+                            focal_px=focal,
+                            sigmas=sigmas,
+                            model=models[cs],
+                            landcover_m=res,
+                        )
+                        times["confidence"].append(time.perf_counter() - t0)
+                        hists[(label, cs)] += confidence_histogram(
+                            conf, guarded == truth[cs], truth[cs] != 255
+                        )
+    n_frames = len(times["render"])
+    auto = resolve_refiner("auto", {}, environ={})
     print(
         f"campaign {camp.config.name}: {len(camp.trajectories)} trajectories, {n_frames} frames, "
-        f"{camera.width}x{camera.height}\n"
+        f"{labeler.camera.width}x{labeler.camera.height}; auto = {auto.name}\n"
     )
-    print("| labels | " + " | ".join(f"{cs.upper()} dataset / traj-avg" for cs in SETS) + " |")
-    print("|---|" + "---:|" * len(SETS))
-    for r in ["projected", *refiners]:
+    print("| labels | " + " | ".join(f"{cs.upper()} dataset / traj-avg" for cs in sets) + " |")
+    print("|---|" + "---:|" * len(sets))
+    for r in rows:
         cells = []
-        for cs in SETS:
+        for cs in sets:
             s = summarize(
                 {t.id: acc[(r, cs, t.id)] for t in camp.trajectories}, classes.scheme(cs).names
             )
             cells.append(f"{s['dataset_miou']:.3f} / {s['trajectory_averaged_miou']:.3f}")
-        label = "projected (none)" if r == "projected" else f"refined: {r}"
-        if r != "none":
+        print(f"| {r} | " + " | ".join(cells) + " |")
+    if not args.no_confidence:
+        print(
+            "\n| confidence of (guarded) | "
+            + " | ".join(f"{cs.upper()} acc. all / kept 80 % / ECE" for cs in sets)
+            + " |"
+        )
+        print("|---|" + "---:|" * len(sets))
+        for label, _, _ in specs:
+            cells = []
+            for cs in sets:
+                h = hists[(label, cs)]
+                cells.append(
+                    f"{h[:, 1].sum() / h.sum():.3f} / {accuracy_at_coverage(h, 0.8):.3f} / "
+                    f"{reliability(h)['ece']:.3f}"
+                )
             print(f"| {label} | " + " | ".join(cells) + " |")
     print(
-        "\nmedian seconds per frame (crf: all three class sets): "
-        + ", ".join(f"{k} {np.median(v):.3f}" for k, v in times.items())
-    )
-    s6 = summarize(
-        {t.id: acc[("projected", "cm6", t.id)] for t in camp.trajectories},
-        classes.scheme("cm6").names,
-    )
-    print(
-        "projected CM-6 per-class IoU: "
-        + ", ".join(f"{k} {v:.3f}" for k, v in s6["iou"].items() if v is not None)
+        "\nmedian seconds per frame (a refiner: segmentation + votes, or one run per class set; "
+        "safeguards and confidence: per class set): "
+        + ", ".join(f"{k} {np.median(v):.4f}" for k, v in times.items() if v)
     )
 
 
