@@ -518,6 +518,8 @@ def prepare_terrain(campaign: Campaign, cache_dir, *, site: SiteFrame | None = N
     landcover = read_layer(campaign, site, "landcover")
     elevation = read_layer(campaign, site, "elevation")
     base_scheme = landcover.scheme
+    # what each layer is (provider, collection, items, date rule, product year...): run record
+    provenance = {"landcover": landcover.provenance, "elevation": elevation.provenance}
     detail_meta = None
     if plan is not None:
         base_file = None
@@ -544,6 +546,7 @@ def prepare_terrain(campaign: Campaign, cache_dir, *, site: SiteFrame | None = N
         "elevation_resolution_m": elevation.resolution,
         "landcover_coverage": float((landcover.data[0] != 255).mean()),
         "elevation_coverage": float(np.isfinite(elevation.data[0]).mean()),
+        "sources": provenance,
     }
     if detail_meta is not None:
         meta["base_landcover_scheme"] = base_scheme

@@ -41,7 +41,13 @@ from typing import Any
 import numpy as np
 
 from autoseg import classes
-from autoseg.sources.base import GeoRaster, GridSpec, LayerRequest
+from autoseg.sources.base import (
+    DEFAULT_WINDOW_DAYS,
+    GeoRaster,
+    GridSpec,
+    LayerRequest,
+    window_around,
+)
 from autoseg.sources.cache import CacheKey, RasterCache
 from autoseg.sources.retry import (
     NoCoverageError,
@@ -420,13 +426,18 @@ class EarthEngineSource:
 
     # -- the expression
     def _dates(self, request: LayerRequest) -> tuple[date, date]:
+        """The composite's date window.
+
+        The request's explicit window, else the configured ``dates:``, else half a year either
+        side of the flight (Dynamic World is per scene). Without a flight date (a relative pose clock) the year up to today is taken.
+        """
         d = request.date_window or self.dates
-        if d is None:
-            raise ValueError(
-                "earth-engine needs a date window: give `dates: [start, end]` in the "
-                "source options (the pipeline defaults it around the first frame)"
-            )
-        return d
+        if d is not None:
+            return d
+        if request.flight_date is not None:
+            return window_around(request.flight_date)
+        today = datetime.now(UTC).date()
+        return today - timedelta(days=2 * DEFAULT_WINDOW_DAYS), today
 
     def image(self, request: LayerRequest):
         """The composite ``ee.Image``: ``label`` (mode, 255 where no image) + 9 mean probabilities."""

@@ -149,6 +149,7 @@ class LocalSource:
             scheme=self.scheme,
             band_names=prob_names,
             probabilities=probabilities,
+            provenance={"provider": "local", "path": str(self.path)},
         )
 
     def cache_key(self, request: LayerRequest) -> str:

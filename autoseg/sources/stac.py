@@ -610,11 +610,21 @@ class PlanetaryComputerSource:
             if has_crs_metadata(it, self.asset):
                 continue
             href = self.signer(it.assets[self.asset].href)
-            try:
-                with rasterio.open(href) as ds:
-                    crs = ds.crs
-            except rasterio.errors.RasterioIOError:
-                crs = None
+
+            def read_crs(href: str = href):
+                # no sidecar probing (.aux.xml, .tfw...): one header read, as odc-stac reads
+                with rasterio.Env(
+                    GDAL_DISABLE_READDIR_ON_OPEN="EMPTY_DIR",
+                    GDAL_HTTP_MAX_RETRY="0",
+                    GDAL_HTTP_TIMEOUT=str(int(self.timeout_s)),
+                ):
+                    with rasterio.open(href) as ds:
+                        return ds.crs
+
+            crs = call_with_retry(
+                read_crs, where, self.retry, what=f"CRS of item {it.id}",
+                on_retry=lambda *_: clear_gdal_http_cache(),
+            )  # fmt: skip
             if crs is None:
                 raise PermanentAcquisitionError(
                     f"item {it.id!r} of {where} has no CRS: no {'/'.join(PROJ_KEYS)} in its "

@@ -176,6 +176,21 @@ def test_dynamic_world_composite_on_the_grid_in_tiles(local_ee):
     assert '"end": {"constantValue": "2023-09-01"}' in expr  # the window's last day included
 
 
+def test_without_dates_the_window_is_half_a_year_around_the_flight(local_ee):
+    """Dynamic World is per scene: no `dates:` -> +-182 days around the flight date; a
+    configured `dates:` wins (issue 9: it was overridden by the pipeline's default window)."""
+    src = EarthEngineSource(tile_size=256, retry=RetryPolicy(base_delay_s=0.0))
+    src.read(LayerRequest("landcover", GRID, flight_date=date(2024, 6, 2)))
+    expr = json.dumps(local_ee.bodies[-1]["expression"])
+    assert '"start": {"constantValue": "2023-12-03"}' in expr
+    assert '"end": {"constantValue": "2024-12-02"}' in expr  # 2024-12-01 included
+    fixed = EarthEngineSource(tile_size=256, dates=WINDOW, retry=RetryPolicy(base_delay_s=0.0))
+    fixed.read(LayerRequest("landcover", GRID, flight_date=date(2024, 6, 2)))
+    assert '"start": {"constantValue": "2023-06-01"}' in json.dumps(
+        local_ee.bodies[-1]["expression"]
+    )
+
+
 def test_quota_error_is_retried(local_ee):
     local_ee.quota_failures = 2
     src = EarthEngineSource(tile_size=4096, max_concurrent=1, retry=RetryPolicy(base_delay_s=0.01))
