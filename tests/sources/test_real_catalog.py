@@ -413,3 +413,80 @@ def test_collections_table_matches_the_published_template(cid):
     assert row["catalog dates"] == f"{start[:10]}..{(end or 'open')[:10]}"
     assert row["date rule"] == f"`{info.dates}`"
     assert re.search(r"\d", row["bands"]) or row["bands"] == "1"
+
+
+# -- a campaign's terrain on the real items -----------------------------------------------------
+
+
+def _relocate(src: Path, dst: Path, lat: float, lon: float) -> None:
+    """Copy a generated campaign and move its flights to (lat, lon); pose times are kept."""
+    import pandas as pd
+
+    shutil.copytree(src, dst)
+    for poses in dst.glob("trajectories/*/poses.csv"):
+        df = pd.read_csv(poses)
+        df["lat"] += lat - 38.2262  # the generator's Kentucky site
+        df["lon"] += lon - -84.8912
+        df.to_csv(poses, index=False, float_format="%.9f")
+
+
+def test_campaign_terrain_from_the_real_chesapeake_item(real_catalog, tiny_campaign, tmp_path):
+    """The tiny campaign moved over the real Chesapeake tile, flown in 2024 (the product is
+    2013-2014): terrain preparation finds the item, keeps nodata 15 as nodata, records the
+    product year and the rule in terrain.json (-> run.json), and a frame projects its classes."""
+    from autoseg.campaign import load_campaign
+    from autoseg.config import with_source_overrides
+    from autoseg.pipeline import LabelSettings, campaign_labeler, frame_poses
+    from autoseg.site import load_prepared_terrain, prepare_terrain
+
+    campaign = tmp_path / "campaign"
+    _relocate(tiny_campaign, campaign, 38.08, -80.876)
+    w, s, e, n, step = -81.05, 37.94, -80.70, 38.22, 0.0005
+    lon = w + (np.arange(int((e - w) / step)) + 0.5) * step
+    lat = n - (np.arange(int((n - s) / step)) + 0.5) * step
+    z = (156.0 + 200.0 * (lon[None, :] - w) + 0.0 * lat[:, None]).astype(np.float32)
+    sources_fixtures.write_cog(campaign / "rasters" / "dem_nad83.tif", z, "EPSG:4269",
+                               from_origin(w, n, step, step), -9999.0)  # fmt: skip
+    camp = load_campaign(campaign)
+    override = {
+        "landcover": {
+            "provider": "planetary-computer",
+            "collection": "chesapeake-lc-7",
+            "url": real_catalog.url,
+            "cache_dir": str(tmp_path / "stac-cache"),
+        },
+        "elevation": {"provider": "local", "path": "rasters/dem_nad83.tif"},
+    }
+    camp = type(camp)(camp.root, with_source_overrides(camp.config, override), camp.trajectories)
+    folder = prepare_terrain(camp, tmp_path / "cache")
+    terrain, meta = load_prepared_terrain(folder)
+    lc = meta["sources"]["landcover"]
+    assert meta["landcover_scheme"] == "chesapeake-7"
+    assert lc["collection"] == "chesapeake-lc-7" and lc["flight_date"] == "2024-06-02"
+    assert lc["items"] == ["Baywide_7Class_20132014_E1300000_N1770000"]
+    assert lc["product_year"] == 2013 and "product year nearest 2024-06-02" in lc["date_rule"]
+    assert lc["nodata"] == 15 and lc["dates"] == [] and lc["path_coverage"] == 1.0
+    assert meta["sources"]["elevation"]["provider"] == "local"
+    # the prepared land cover: Chesapeake classes where the tile has data, 255 elsewhere
+    with rasterio.open(folder / "landcover.tif") as ds:
+        got = ds.read(1)
+        grid = GridSpec(meta["crs"], tuple(ds.bounds), ds.res[0])
+    ref = warp_to(
+        grid, DATA / "rasters" / "Baywide_7class_20132014_E1300000_N1770000.tif", nodata=15
+    )
+    valid = ref != 15
+    assert set(np.unique(got)) <= {1, 2, 3, 4, 5, 6, 7, 255}
+    # 1 m -> 10 m nearest: odc-stac samples the COG's overviews, rasterio the full resolution,
+    # so mixed 10 x 10 m blocks may take another of their pixels (measured 98.3 % equal)
+    assert (got[valid] == ref[valid]).mean() > 0.97 and (got[~valid] == 255).mean() > 0.99
+    assert meta["landcover_coverage"] == pytest.approx(valid.mean(), abs=0.005)
+    # a frame sees the real classes in CM-6 (labels.scheme): mostly trees under the flight
+    traj = camp.trajectories[0]
+    pose = frame_poses(camp, traj, traj.frames[:1], terrain)[0]
+    with campaign_labeler(camp, terrain, "chesapeake-7", LabelSettings(refiner="none")) as lab:
+        projected, _ = lab.project(pose)
+    ids, counts = np.unique(projected, return_counts=True)
+    seen = dict(zip(ids.tolist(), (counts / projected.size).tolist(), strict=True))
+    lut = classes.lookup_table("chesapeake-7", "cm6")
+    assert set(seen) - {5, 255} <= set(np.unique(lut[got[valid]]).tolist())  # 5: sky
+    assert seen.get(1, 0) > 0.2  # trees (tree canopy and shrubs)
