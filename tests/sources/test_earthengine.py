@@ -535,3 +535,32 @@ def test_authorized_user_errors_never_show_its_secrets(auth_env, tmp_path, monke
         EarthEngineSource().initialize()
     for msg in (str(e.value), str(e2.value), caplog.text):
         assert info["client_secret"] not in msg
+
+
+def test_dynamic_world_table_matches_the_published_catalog():
+    """The scheme and the bands the provider asks for agree with Earth Engine's own catalog
+    entry (tests/data/earthengine, google/earthengine-catalog)."""
+    import re
+    from pathlib import Path
+
+    from autoseg import classes
+
+    text = (
+        Path(__file__).resolve().parents[1] / "data/earthengine/GOOGLE_DYNAMICWORLD_V1.jsonnet"
+    ).read_text()
+    assert "local id = 'GOOGLE/DYNAMICWORLD/V1';" in text
+    published = [
+        (int(v), c.lower(), d)
+        for v, c, d in re.findall(
+            r"\{value: (\d+), color: '([0-9a-fA-F]{6})', description: '(\w+)'\}", text
+        )
+    ]
+    dw = classes.scheme("dynamic-world")
+    ours = [
+        (i, "".join(f"{v:02x}" for v in c), n)
+        for i, c, n in zip(dw.ids, dw.colors, dw.names, strict=True)
+    ]
+    assert published == ours and len(ours) == 9
+    bands = re.findall(r"name: '(\w+)',\n\s+description: ?\n?\s*'Estimated probability", text)
+    assert tuple(bands) == PROB_BANDS
+    assert "extent: ee.extent_global('2015-06-27T00:00:00Z', null)" in text
