@@ -241,3 +241,57 @@ def test_cache_second_read_downloads_nothing(stack, tmp_path):
 def test_wrong_kind_is_a_clear_error(stack):
     with pytest.raises(ValueError, match="holds landcover layers"):
         lulc(stack).read(LayerRequest("elevation", seam_grid(stack), Y2023))
+
+
+def _dated_items(name: str, dates: list[str], gsd: list[float] | None = None):
+    """Copies of a real vendored item (tests/data/stac) with other dates (and gsd)."""
+    import copy
+    import json
+    from pathlib import Path
+
+    import pystac
+
+    base = json.loads((Path(__file__).resolve().parents[1] / "data/stac/items" / name).read_text())
+    out = []
+    for k, d in enumerate(dates):
+        it = copy.deepcopy(base)
+        it["id"] = f"{base['id']}-{d}"
+        it["properties"]["datetime"] = f"{d}T00:00:00Z"
+        if gsd is not None:
+            it["properties"]["gsd"] = gsd[k]
+        out.append(pystac.Item.from_dict(it))
+    return out
+
+
+def test_date_rules_order_what_the_search_found():
+    """`nearest` (imagery): nearest the flight first; `any` (elevation): finest, then newest;
+    `product-year`: only the year nearest the flight (ties: the later), newest year without one."""
+    grid = GridSpec("EPSG:32617", (536646, 3097056, 543216, 3104406), 6.0)
+
+    def order(collection: str, items: list, fd: date | None) -> list[str]:
+        request = LayerRequest("imagery", grid, flight_date=fd)
+        return [it.id[-10:] for it in PlanetaryComputerSource(collection)._order(items, request)]
+
+    naip = _dated_items("naip1.json", ["2015-06-01", "2019-12-15", "2023-07-01"])
+    assert order("naip", naip, date(2022, 6, 1)) == ["2023-07-01", "2019-12-15", "2015-06-01"]
+    assert order("naip", naip, date(2016, 1, 1)) == ["2015-06-01", "2019-12-15", "2023-07-01"]
+    assert order("naip", naip, None) == ["2023-07-01", "2019-12-15", "2015-06-01"]
+    dem = _dated_items(
+        "n41w106-13.json", ["2014-01-01", "2021-01-01", "2018-01-01"], [2.0, 10.0, 2.0]
+    )
+    assert order("3dep-lidar-dtm", dem, date(2024, 1, 1)) == [
+        "2018-01-01",
+        "2014-01-01",
+        "2021-01-01",
+    ]
+    years = _dated_items(
+        "ESA_WorldCover_10m_2021_v200_N00E006.json", ["2020-06-01", "2021-06-01", "2022-06-01"]
+    )
+    for it, y in zip(years, (2020, 2021, 2022), strict=True):
+        it.properties["start_datetime"] = f"{y}-01-01T00:00:00Z"
+    assert order("esa-worldcover", years, date(2021, 3, 1)) == ["2021-06-01"]
+    assert order("esa-worldcover", years, date(2030, 1, 1)) == ["2022-06-01"]
+    assert order("esa-worldcover", years, None) == ["2022-06-01"]
+    assert order("esa-worldcover", years, date(2016, 1, 1)) == ["2020-06-01"]
+    tie = [years[0], years[2]]  # 2020 and 2022, flight in 2021: the later year
+    assert order("esa-worldcover", tie, date(2021, 6, 1)) == ["2022-06-01"]
