@@ -14,11 +14,12 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from autoseg import classes
+from autoseg.errors import AutosegError
 
 CONFIG_NAME = "campaign.yaml"
 
 
-class CampaignError(ValueError):
+class CampaignError(AutosegError, ValueError):
     """A campaign cannot be used as it is; the message says where and how to fix it."""
 
 

@@ -22,6 +22,8 @@ import numpy as np
 import pyproj
 from pyproj import Transformer
 
+from autoseg.errors import AutosegError
+
 #: The grid used when ``poses.altitude`` is ``ellipsoid`` and neither ``geoid_height_m`` nor
 #: ``geoid_grid`` is given.
 DEFAULT_GEOID_GRID = "egm96_15.gtx"
@@ -55,7 +57,7 @@ KNOWN_GRIDS: dict[str, tuple[str, str, str]] = {
 _ALIASES = {"egm96_15.gtx": "us_nga_egm96_15.tif", "us_nga_egm96_15.tif": "egm96_15.gtx"}
 
 
-class GeoidGridError(ValueError):
+class GeoidGridError(AutosegError, ValueError):
     """A geoid grid cannot be found or does not cover a point; the message says how to fix it."""
 
 

@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from autoseg.errors import AutosegError
 from autoseg.refine.base import Segments
 from autoseg.refine.registry import SAM_CHECKPOINT_ENV
 
@@ -74,7 +75,7 @@ DOWNLOAD_URL = "https://dl.fbaipublicfiles.com/segment_anything/"
 _CACHE_FORMAT = 1
 
 
-class SamCheckpointError(RuntimeError, ValueError):
+class SamCheckpointError(AutosegError, RuntimeError, ValueError):
     """A SAM checkpoint is missing, unreadable, or does not fit the requested model.
 
     A ``RuntimeError`` (what :mod:`autoseg.refine.registry` documents for a checkpoint that

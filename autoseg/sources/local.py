@@ -16,6 +16,7 @@ from rasterio.enums import ColorInterp, Resampling
 from rasterio.errors import RasterioIOError
 from rasterio.vrt import WarpedVRT
 
+from autoseg.errors import AutosegError
 from autoseg.sources.base import GeoRaster, GridSpec, LayerKind, LayerRequest
 
 LANDCOVER_NODATA = 255
@@ -27,7 +28,7 @@ RESAMPLING: dict[LayerKind, Resampling] = {
 }
 
 
-class RasterReadError(ValueError):
+class RasterReadError(AutosegError, ValueError):
     """A raster could not be read; the message names the file and what to do."""
 
 

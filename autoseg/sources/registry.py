@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from autoseg.errors import AutosegError
 from autoseg.sources.base import LayerKind, RasterSource
 from autoseg.sources.cache import RasterCache
 from autoseg.sources.retry import RetryPolicy
@@ -25,7 +26,7 @@ from autoseg.sources.retry import RetryPolicy
 PROVIDERS = ("local", "planetary-computer", "earth-engine")
 
 
-class SourceOptionsError(ValueError):
+class SourceOptionsError(AutosegError, ValueError):
     """A ``sources:`` layer's options are invalid; the message names the key and the fix."""
 
 

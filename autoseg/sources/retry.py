@@ -20,6 +20,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
+from autoseg.errors import AutosegError
+
 log = logging.getLogger(__name__)
 
 T = TypeVar("T")
@@ -28,7 +30,7 @@ TRANSIENT_STATUS = frozenset({408, 425, 429, 500, 502, 503, 504})
 PERMANENT_STATUS = frozenset({400, 401, 403, 404, 405, 410, 422})
 
 
-class AcquisitionError(RuntimeError):
+class AcquisitionError(AutosegError, RuntimeError):
     """A layer could not be acquired; the message says what, where and how to fix it."""
 
 
