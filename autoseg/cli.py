@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from enum import StrEnum
@@ -45,7 +46,44 @@ def _fail(message: str) -> None:
     raise typer.Exit(2)
 
 
+_DEBUG = {"on": False}
+
+
+@app.callback()
+def _global_options(
+    debug: Annotated[
+        bool, typer.Option("--debug", help="show the traceback of a user error (one line without)")
+    ] = False,
+) -> None:
+    _DEBUG["on"] = debug or os.environ.get("AUTOSEG_DEBUG", "") not in ("", "0")
+
+
+def _user_error(exc: BaseException) -> None:
+    """Exit 2 with ``exc`` as one line (``error: ...``), or re-raise it with ``--debug``."""
+    from autoseg.errors import one_line
+
+    if _DEBUG["on"]:
+        raise exc
+    _fail(f"error: {one_line(exc)}")
+
+
+def _user_errors(command):  # noqa: ANN001, ANN201 (a typer command)
+    """Turn every :class:`~autoseg.errors.AutosegError` of ``command`` into one line, exit 2."""
+
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        from autoseg.errors import AutosegError
+
+        try:
+            return command(*args, **kwargs)
+        except AutosegError as exc:
+            _user_error(exc)
+
+    return wrapper
+
+
 @app.command()
+@_user_errors
 def run(
     campaign: Annotated[
         Path, typer.Argument(help="campaign folder (campaign.yaml + trajectories/)")
@@ -89,13 +127,18 @@ def run(
 
     from autoseg.campaign import load_campaign
     from autoseg.config import CampaignError
+    from autoseg.errors import AutosegError
     from autoseg.refine.registry import resolve_refiner
 
     try:
         camp = load_campaign(campaign, trajectory)
         choice = resolve_refiner(refiner.value, refiner_options)
     except (CampaignError, ValueError, RuntimeError) as exc:
-        _fail(str(exc))
+        _user_error(exc)
+    from autoseg.preflight import check_local_rasters, check_refiner
+
+    check_local_rasters(camp)  # a missing or unreadable raster fails now, not after retries
+    check_refiner(choice.name, refiner_options)  # a refiner that cannot start fails once, here
     typer.echo(f"refiner: {choice.name} ({choice.reason})", err=True)
     from flows.campaign import campaign_flow
     from tasks.runtime import Progress
@@ -117,8 +160,8 @@ def run(
                 dask_address=dask,
                 ignore_below=ignore_below,
             )
-        except CampaignError as exc:
-            _fail(str(exc))
+        except AutosegError as exc:
+            _user_error(exc)
         finally:
             Progress.install(None)
     _print_result(result, out)
@@ -182,23 +225,49 @@ def _print_result(result: dict, out: Path) -> None:
 
 
 @app.command()
+@_user_errors
 def validate(
     campaign: Annotated[Path, typer.Argument(help="campaign folder")],
+    refiner: Annotated[
+        RefinerName | None,
+        typer.Option(
+            help="also check that this refiner starts (SAM: checkpoint present, matching)"
+        ),
+    ] = None,
+    option: Annotated[
+        list[str] | None, typer.Option("--option", help="refiner option KEY=VALUE (repeatable)")
+    ] = None,
 ) -> None:
-    """Check a campaign (configuration, pose logs, frames, rasters) without labelling it."""
+    """Check a campaign (configuration, pose logs, frames, rasters, refiner) without labelling it."""
     from autoseg.campaign import load_campaign
     from autoseg.config import CampaignError
+    from autoseg.preflight import check_local_rasters, check_refiner
     from autoseg.site import area_of_interest, layer_grid, open_layer
 
     try:
         camp = load_campaign(campaign)
+        rasters = check_local_rasters(camp)
         site = area_of_interest(camp)
         for kind in ("landcover", "elevation"):
             cfg = getattr(camp.config.sources, kind)
             layer_grid(site, kind, cfg, open_layer(camp, kind, cfg))
     except (CampaignError, ValueError) as exc:
-        _fail(str(exc))
+        _user_error(exc)
+    choice = None
+    if refiner is not None:
+        from autoseg.refine.registry import resolve_refiner
+
+        options = _parse_options(option or [])
+        try:
+            choice = resolve_refiner(refiner.value, options)
+        except (ValueError, RuntimeError) as exc:
+            _user_error(exc)
+        check_refiner(choice.name, options)
     typer.echo(f"campaign {camp.config.name}: {site.crs}, {len(camp.trajectories)} trajectories")
+    for r in rasters:
+        typer.echo(f"  {r.kind}: {r.path} ({r.crs}, {r.size[0]}x{r.size[1]}, {r.bands} bands)")
+    if choice is not None:
+        typer.echo(f"  refiner {choice.name} starts ({choice.reason})")
     for t in camp.trajectories:
         labelled = sum(f.label_path is not None for f in t.frames)
         typer.echo(
@@ -210,13 +279,20 @@ def validate(
 
 
 @app.command()
+@_user_errors
 def synth(
     out: Annotated[Path, typer.Argument(help="folder to write the campaign into")],
     seed: Annotated[int, typer.Option(help="random seed")] = 0,
     preset: Annotated[str, typer.Option(help="tiny | small | demo")] = "demo",
 ) -> None:
     """Generate a synthetic field campaign (terrain, satellite rasters, flights, frames, truth)."""
-    from autoseg.synth import generate_campaign
+    from autoseg.errors import UserInputError
+    from autoseg.synth import PRESETS, generate_campaign
+
+    if preset not in PRESETS:
+        raise UserInputError(
+            f"unknown preset {preset!r}; choose --preset " + ", ".join(sorted(PRESETS))
+        )
 
     path = generate_campaign(out, seed=seed, preset=preset)
     typer.echo(f"campaign written to {path}")
@@ -297,6 +373,7 @@ def serve(
 
 
 @app.command()
+@_user_errors
 def report(
     out: Annotated[
         Path, typer.Argument(help="output folder of a campaign run (holds metrics.json)")
@@ -308,7 +385,7 @@ def report(
     try:
         path = write_report(out)
     except (FileNotFoundError, ValueError) as exc:
-        _fail(str(exc))
+        _user_error(exc)
     typer.echo(f"report written to {path} (open it in a browser; no server needed)")
 
 

@@ -27,6 +27,6 @@ class UserInputError(AutosegError, ValueError):
 
 
 def one_line(exc: BaseException) -> str:
-    """``exc``'s message on one line (newlines folded, whitespace collapsed)."""
-    text = " ".join(str(exc).split())
-    return text or type(exc).__name__
+    """``exc``'s message on one line: its lines joined by ``"; "``, whitespace collapsed."""
+    lines = [" ".join(line.split()) for line in str(exc).splitlines()]
+    return "; ".join(line for line in lines if line) or type(exc).__name__

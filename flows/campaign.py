@@ -26,6 +26,7 @@ from autoseg.config import with_source_overrides
 from autoseg.layout import OutputLayout
 from autoseg.outputs import write_json
 from autoseg.pipeline import LabelSettings
+from autoseg.preflight import check_local_rasters, check_refiner
 from autoseg.refine.registry import refiner_choices, resolve_refiner
 from flows.trajectory import trajectory_flow
 from tasks import runtime, tracking
@@ -120,13 +121,16 @@ def campaign_flow(
         "campaign %s: %d trajectories, %d frames", camp.config.name, len(ids), camp.frame_count
     )
 
-    terrain_dir = prepare_terrain_task(campaign_dir, sources)
     options = dict(refiner_options or {})
     choice = resolve_refiner(refiner, options)
     logger.info("refiner %s: %s", choice.name, choice.reason)
     refiner = choice.name
     if refiner == "sam":  # SAM's masks are cached apart from the vote (see docs/sam.md)
         options.setdefault("cache_dir", str(runtime.cache_dir() / "sam-masks"))
+    if not sources:  # overridden layers are checked by their providers
+        check_local_rasters(camp)  # a missing raster fails here, once, not after retries
+    check_refiner(refiner, options)  # a refiner that cannot start fails once, before any frame
+    terrain_dir = prepare_terrain_task(campaign_dir, sources)
     settings = LabelSettings(
         refiner=refiner, class_set=class_set, refiner_options=options, ignore_below=ignore_below
     )

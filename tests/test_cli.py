@@ -73,3 +73,116 @@ def test_validate_names_the_broken_pose_row(tiny_campaign, tmp_path):
     res = CliRunner().invoke(app, ["validate", str(campaign)])
     assert res.exit_code == 2
     assert f"{poses}:4: quaternion" in res.output and "not 1" in res.output
+
+
+# -- user errors: one line naming the fix, exit status 2, a traceback only with --debug ----------
+
+
+def _one_line_error(res) -> str:
+    assert res.exit_code == 2, res.output
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), res.output
+    assert "Traceback" not in res.output
+    return lines[0]
+
+
+@pytest.fixture
+def broken_campaign(tiny_campaign, tmp_path):
+    import shutil
+
+    campaign = tmp_path / "c"
+    shutil.copytree(tiny_campaign, campaign)
+    return campaign
+
+
+def test_validate_opens_local_rasters_missing_elevation(broken_campaign):
+    (broken_campaign / "rasters" / "dem_3m.tif").unlink()
+    line = _one_line_error(CliRunner().invoke(app, ["validate", str(broken_campaign)]))
+    assert "elevation raster" in line and "dem_3m.tif does not exist" in line
+    assert "fix sources.elevation.path" in line
+
+
+def test_validate_rejects_a_raster_without_crs(broken_campaign):
+    import numpy as np
+    import rasterio
+
+    path = broken_campaign / "rasters" / "dem_3m.tif"
+    with rasterio.open(path) as ds:
+        data, profile = ds.read(), ds.profile
+    profile.pop("crs")
+    path.unlink()
+    with rasterio.open(path, "w", **profile) as ds:
+        ds.write(data.astype(np.float32))
+    line = _one_line_error(CliRunner().invoke(app, ["validate", str(broken_campaign)]))
+    assert "has no CRS" in line and "gdal_edit.py -a_srs" in line
+
+
+def test_validate_lists_rasters_and_checks_the_refiner_starts(tiny_campaign):
+    res = CliRunner().invoke(app, ["validate", str(tiny_campaign), "--refiner", "slic"])
+    assert res.exit_code == 0, res.output
+    assert "elevation: " in res.output and "EPSG:5070" in res.output
+    assert "refiner slic starts" in res.output
+
+
+def test_validate_refiner_sam_without_checkpoint(tiny_campaign, monkeypatch, tmp_path):
+    monkeypatch.delenv("AUTOSEG_SAM_CHECKPOINT", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))  # no ~/.cache/autoseg/sam/ checkpoint
+    line = _one_line_error(
+        CliRunner().invoke(app, ["validate", str(tiny_campaign), "--refiner", "sam"])
+    )
+    assert (
+        "SAM checkpoint" in line and "does not exist" in line and "AUTOSEG_SAM_CHECKPOINT" in line
+    )
+
+
+def test_run_sam_without_checkpoint_fails_once_before_any_frame(
+    tiny_campaign, monkeypatch, tmp_path
+):
+    monkeypatch.delenv("AUTOSEG_SAM_CHECKPOINT", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    out = tmp_path / "out"
+    res = CliRunner().invoke(
+        app, ["run", str(tiny_campaign), "-o", str(out), "--refiner", "sam", "--no-mlflow"]
+    )
+    line = _one_line_error(res)
+    assert "SAM checkpoint" in line
+    assert not list(out.rglob("*.png"))  # nothing was labelled
+
+
+def test_run_with_a_missing_raster_fails_at_once(broken_campaign, tmp_path):
+    import time
+
+    (broken_campaign / "rasters" / "dem_3m.tif").unlink()
+    t0 = time.monotonic()
+    res = CliRunner().invoke(
+        app, ["run", str(broken_campaign), "-o", str(tmp_path / "out"), "--no-mlflow"]
+    )
+    line = _one_line_error(res)
+    assert "dem_3m.tif does not exist" in line
+    assert time.monotonic() - t0 < 10  # no retries (they took 58 s)
+
+
+def test_synth_unknown_preset_is_one_line(tmp_path):
+    line = _one_line_error(
+        CliRunner().invoke(app, ["synth", str(tmp_path / "x"), "--preset", "huge"])
+    )
+    assert line == "error: unknown preset 'huge'; choose --preset demo, small, tiny"
+    assert not (tmp_path / "x").exists()
+
+
+def test_report_without_metrics_is_one_line(tmp_path):
+    _one_line_error(CliRunner().invoke(app, ["report", str(tmp_path)]))
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    from autoseg.errors import UserInputError
+
+    res = CliRunner().invoke(app, ["--debug", "synth", str(tmp_path / "x"), "--preset", "huge"])
+    assert isinstance(res.exception, UserInputError)  # raised, so the traceback prints
+    res = subprocess.run(
+        [sys.executable, "-m", "autoseg", "--debug", "synth", str(tmp_path), "--preset", "huge"],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 1, res.stderr
+    assert "Traceback" in res.stderr and "UserInputError: unknown preset" in res.stderr

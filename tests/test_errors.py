@@ -42,7 +42,7 @@ def test_every_user_error_class_of_the_library_has_the_one_base():
 
 def test_one_line_folds_a_multi_line_message():
     exc = AutosegError("campaign.yaml:3: bad value\n  fix:   write 2.0\n")
-    assert one_line(exc) == "campaign.yaml:3: bad value fix: write 2.0"
+    assert one_line(exc) == "campaign.yaml:3: bad value; fix: write 2.0"
     assert one_line(AutosegError()) == "AutosegError"
     with pytest.raises(AutosegError, match="preset"):
         raise UserInputError("unknown preset")
