@@ -15,11 +15,12 @@ from __future__ import annotations
 import json
 from dataclasses import asdict
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
 from prefect.task_runners import ThreadPoolTaskRunner
+from pydantic import Field
 
 from autoseg.campaign import campaign_root, manifest_hash
 from autoseg.config import with_source_overrides
@@ -70,21 +71,42 @@ def markdown_table(result: dict, trajectories: list[dict], mlflow_link: str | No
     return "\n".join(lines)
 
 
-@flow(name="label-campaign", flow_run_name="{campaign}")
+def flow_run_name() -> str:
+    """The campaign run's Prefect name: what differs between runs (campaign, refiner, class set)."""
+    from prefect.runtime import flow_run
+
+    p = flow_run.parameters
+    name = Path(str(p.get("campaign", "campaign"))).name or "campaign"
+    if name == "campaign.yaml":
+        name = Path(str(p["campaign"])).parent.name
+    return f"{name} | {p.get('refiner', 'auto')} | {p.get('class_set', 'cm6')}"
+
+
+def _end_mlflow_runs(flow, flow_run, state) -> None:  # noqa: ANN001 (Prefect's hook signature)
+    """Flow hook: a failed or crashed campaign run leaves no MLflow run RUNNING."""
+    tracking.end_open_runs(str(flow_run.id), "FAILED")
+
+
+@flow(
+    name="label-campaign",
+    flow_run_name=flow_run_name,
+    on_failure=[_end_mlflow_runs],
+    on_crashed=[_end_mlflow_runs],
+)
 def campaign_flow(
     campaign: str,
     out: str,
     refiner: Refiner = "auto",
     class_set: ClassSet = "cm6",
     trajectories: list[str] | None = None,
-    batch_size: int = 8,
-    workers: int = 2,
+    batch_size: Annotated[int, Field(ge=1)] = 8,
+    workers: Annotated[int, Field(ge=1)] = 2,
     experiment: str | None = None,
     track: bool = True,
     refiner_options: dict | None = None,
     sources: dict | None = None,
     dask_address: str | None = None,
-    ignore_below: float | None = None,
+    ignore_below: Annotated[float | None, Field(ge=0.0, le=1.0)] = None,
 ) -> dict:
     """Label a field campaign's thermal frames and evaluate them against ground truth.
 

@@ -8,11 +8,38 @@ from prefect import get_run_logger, task
 from prefect.cache_policies import NO_CACHE
 
 from autoseg.config import with_source_overrides
+from autoseg.errors import AutosegError
 from autoseg.site import area_of_interest, prepare_terrain
+from autoseg.sources.retry import TransientAcquisitionError, is_transient
 from tasks import runtime
 
 
-@task(name="prepare-terrain", cache_policy=NO_CACHE, retries=2, retry_delay_seconds=[5, 30])
+def retry_if_transient(task, task_run, state) -> bool:  # noqa: ANN001 (Prefect's hook signature)
+    """Prefect ``retry_condition_fn``: retry only what the source layer calls transient.
+
+    A missing file, a bad campaign, an area with no data (any :class:`AutosegError` but
+    :class:`TransientAcquisitionError`) fails at once; the source layer has already retried the
+    transient failures it saw, so only a transient failure that outlasted those retries (a
+    service down for minutes) is worth another try here.
+    """
+    try:
+        state.result()
+    except TransientAcquisitionError:
+        return True
+    except AutosegError:
+        return False
+    except Exception as exc:  # noqa: BLE001 (classified by the one retry layer's rule)
+        return is_transient(exc)
+    return False
+
+
+@task(
+    name="prepare-terrain",
+    cache_policy=NO_CACHE,
+    retries=2,
+    retry_delay_seconds=[5, 30],
+    retry_condition_fn=retry_if_transient,
+)
 def prepare_terrain_task(campaign_dir: str, sources: dict | None = None) -> str:
     """Prepare (or reuse) the terrain of a campaign; returns the folder holding it.
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -77,6 +78,20 @@ def _log(run_id: str, params: Mapping[str, str] = {}, metrics: Mapping[str, floa
         c.log_batch(run_id, metrics=m[i : i + 100], params=p[i : i + 100])
 
 
+_LOCK = threading.Lock()
+_OPEN: dict[str, set[str]] = {}
+"""Campaign-level run id -> the runs of its tree this process started and has not ended."""
+_BY_FLOW_RUN: dict[str, str] = {}
+"""Prefect flow run id -> the campaign-level MLflow run it started."""
+
+
+def _flow_run_id() -> str | None:
+    from prefect.runtime import flow_run
+
+    value = flow_run.get_id()
+    return str(value) if value else None
+
+
 def start_run(
     experiment: str,
     run_name: str,
@@ -85,16 +100,28 @@ def start_run(
     tags: Mapping[str, str] | None = None,
     parent_run_id: str | None = None,
 ) -> str:
-    """Create a run (nested under ``parent_run_id`` if given) and return its id."""
+    """Create a run (nested under ``parent_run_id`` if given) and return its id.
+
+    The run is tagged with the Prefect flow run that started it (``autoseg.prefect_flow_run_id``)
+    and remembered until :func:`end_run`, so :func:`end_open_runs` can end it if the flow fails.
+    """
     c = client()
     all_tags = dict(tags or {})
     all_tags["mlflow.runName"] = run_name
     if parent_run_id:
         all_tags["mlflow.parentRunId"] = parent_run_id
+    flow_run_id = _flow_run_id()
+    if flow_run_id:
+        all_tags.setdefault("autoseg.prefect_flow_run_id", flow_run_id)
     run = c.create_run(experiment_id(experiment), tags=all_tags)
+    run_id = run.info.run_id
+    with _LOCK:
+        _OPEN.setdefault(parent_run_id or run_id, set()).add(run_id)
+        if parent_run_id is None and flow_run_id:
+            _BY_FLOW_RUN[flow_run_id] = run_id
     if params:
-        _log(run.info.run_id, params=params)
-    return run.info.run_id
+        _log(run_id, params=params)
+    return run_id
 
 
 def log_metrics(run_id: str, metrics: Mapping[str, float | None]) -> None:
@@ -113,6 +140,24 @@ def log_artifacts(run_id: str, paths: list[Path], artifact_path: str | None = No
 def end_run(run_id: str, status: str = "FINISHED") -> None:
     """Terminate a run (FINISHED or FAILED)."""
     client().set_terminated(run_id, status)
+    with _LOCK:
+        for runs in _OPEN.values():
+            runs.discard(run_id)
+
+
+def end_open_runs(flow_run_id: str, status: str = "FAILED") -> list[str]:
+    """End every run of the tree the Prefect flow run ``flow_run_id`` started that is still open.
+
+    The campaign flow calls this from its failure and crash hooks, so no MLflow run is left
+    RUNNING when a flow fails, wherever it failed. Returns the ids it ended (nested runs first).
+    """
+    with _LOCK:
+        root = _BY_FLOW_RUN.pop(flow_run_id, None)
+        runs = _OPEN.pop(root, set()) if root else set()
+    ended = sorted(runs - {root}) + ([root] if root in runs else [])
+    for run_id in ended:
+        client().set_terminated(run_id, status)
+    return ended
 
 
 def run_url(run_id: str) -> str:
