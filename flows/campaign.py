@@ -30,7 +30,7 @@ from autoseg.pipeline import LabelSettings
 from autoseg.preflight import check_local_rasters, check_refiner
 from autoseg.refine.registry import refiner_choices, resolve_refiner
 from flows.trajectory import trajectory_flow
-from tasks import runtime, tracking
+from tasks import metric_keys, runtime, tracking
 from tasks.report import report_task
 from tasks.reporting import metric_names, report_campaign_task
 from tasks.terrain import prepare_terrain_task
@@ -181,9 +181,15 @@ def campaign_flow(
         )
         parent = tracking.start_run(
             experiment,
-            f"{camp.config.name}-{refiner}-{class_set}",
+            f"{refiner} {class_set} | {camp.config.name}",  # what differs first
             params=params,
-            tags={"autoseg.level": "campaign"},
+            tags=tracking.review_tags(
+                "campaign",
+                campaign=camp.config.name,
+                refiner=refiner,
+                class_set=class_set,
+                out=str(out_dir),
+            ),
         )
 
     if dask_address:
@@ -244,17 +250,12 @@ def campaign_flow(
     write_json(layout.run_record, run_record)
     write_json(layout.metrics, result)
     if parent:
-        metrics = {f"frames_{k}": float(v) for k, v in result["frames"].items()}
+        metrics = metric_keys.frame_metrics(result["frames"])
         for kind in ("projected", "refined"):
             if kind in result:
                 metrics.update(metric_names(result[kind], kind, class_set))
         if "confidence" in result:
-            conf = result["confidence"]
-            for cov, acc in conf["accuracy_at_coverage"].items():
-                if acc is not None:
-                    metrics[f"kept_accuracy_{class_set}_at_{cov}"] = acc
-            if conf["reliability"]["ece"] is not None:
-                metrics[f"confidence_ece_{class_set}"] = conf["reliability"]["ece"]
+            metrics.update(metric_keys.confidence_metrics(result["confidence"], class_set))
         tracking.log_metrics(parent, metrics)
         files = [
             layout.metrics,

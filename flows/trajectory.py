@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from prefect import flow, get_run_logger
 from prefect.futures import as_completed
 
 from autoseg.layout import OutputLayout
-from tasks import runtime, tracking
+from tasks import metric_keys, runtime, tracking
 from tasks.labeling import label_batch_task
 from tasks.reporting import metric_names, report_trajectory_task
 
@@ -73,22 +75,44 @@ def trajectory_flow(
         ),
     )
     if experiment and parent_run_id:
-        layout = OutputLayout(__import__("pathlib").Path(out_dir))
-        run_id = tracking.start_run(
-            experiment,
-            trajectory_id,
-            parent_run_id=parent_run_id,
-            params={
-                "trajectory": trajectory_id,
-                "refiner": settings["refiner"],
-                "class_set": settings["class_set"],
-            },
-            tags={"autoseg.level": "trajectory"},
+        summary["mlflow_run_id"] = _track(
+            experiment, parent_run_id, camp.config.name, trajectory_id, out_dir, settings, summary
         )
-        metrics = {f"frames_{k}": float(v) for k, v in summary["frames"].items()}
+    return summary
+
+
+def _track(
+    experiment: str,
+    parent_run_id: str,
+    campaign_name: str,
+    trajectory_id: str,
+    out_dir: str,
+    settings: dict,
+    summary: dict,
+) -> str:
+    """The trajectory's nested MLflow run: metrics and artifacts; ended FAILED if logging fails."""
+    layout = OutputLayout(Path(out_dir))
+    refiner, class_set = settings["refiner"], settings["class_set"]
+    run_id = tracking.start_run(
+        experiment,
+        f"{trajectory_id} | {refiner} {class_set}",  # what differs first
+        parent_run_id=parent_run_id,
+        params={"trajectory": trajectory_id, "refiner": refiner, "class_set": class_set},
+        tags=tracking.review_tags(
+            "trajectory",
+            campaign=campaign_name,
+            trajectory=trajectory_id,
+            refiner=refiner,
+            class_set=class_set,
+        ),
+    )
+    try:
+        metrics = metric_keys.frame_metrics(summary["frames"])
         for kind in ("projected", "refined"):
             if kind in summary:
-                metrics.update(metric_names(summary[kind], kind, settings["class_set"]))
+                metrics.update(metric_names(summary[kind], kind, class_set))
+        if "confidence" in summary:
+            metrics.update(metric_keys.confidence_metrics(summary["confidence"], class_set))
         tracking.log_metrics(run_id, metrics)
         tracking.log_artifacts(
             run_id,
@@ -98,6 +122,8 @@ def trajectory_flow(
                 layout.samples(trajectory_id),
             ],
         )
-        tracking.end_run(run_id, "FINISHED")
-        summary["mlflow_run_id"] = run_id
-    return summary
+    except BaseException:
+        tracking.end_run(run_id, "FAILED")
+        raise
+    tracking.end_run(run_id, "FINISHED")
+    return run_id

@@ -10,6 +10,7 @@ from prefect.artifacts import create_link_artifact
 from prefect.cache_policies import NO_CACHE
 
 from autoseg.report import REPORT_NAME, write_report
+from tasks import tracking
 
 
 @task(name="write-report", cache_policy=NO_CACHE)
@@ -25,14 +26,14 @@ def report_task(out_dir: str, mlflow_run_id: str | None = None) -> str:
     """
     path = write_report(out_dir)
     if mlflow_run_id:
-        from tasks import tracking
-
         with tempfile.TemporaryDirectory(prefix="autoseg-report-") as tmp:
             standalone = write_report(out_dir, embed=True, path=Path(tmp) / REPORT_NAME)
             tracking.log_artifacts(mlflow_run_id, [standalone])
+    # a link a browser opens from the Prefect UI: the dashboard's copy (file:// is refused there)
+    page = tracking.dashboard_url(mlflow_run_id) if mlflow_run_id else None
     create_link_artifact(
         key="autoseg-report",
-        link=path.resolve().as_uri(),
+        link=f"{page}/report" if page else path.resolve().as_uri(),
         link_text=f"{REPORT_NAME} ({path.parent.name})",
         description="autoseg static report: per-trajectory mIoU table, plots, sample strips, "
         "configuration"

@@ -25,21 +25,15 @@ from autoseg.plots import (
     per_frame_miou_plot,
     reliability_plot,
 )
+from tasks import metric_keys
 
 
 def metric_names(summary: dict, kind: str, class_set: str, *, per_class: bool = True) -> dict:
-    """MLflow metric names for a summary: ``{kind}_mIoU_{set}``, ``{kind}_IoU_{set}_{class}``."""
-    out = {}
-    if "miou" in summary:  # one trajectory
-        out[f"{kind}_mIoU_{class_set}"] = summary["miou"]
-    else:
-        out[f"{kind}_mIoU_{class_set}"] = summary["dataset_miou"]
-        out[f"{kind}_dataset_mIoU_{class_set}"] = summary["dataset_miou"]
-        out[f"{kind}_trajavg_mIoU_{class_set}"] = summary["trajectory_averaged_miou"]
-    if per_class:
-        for name, value in summary["iou"].items():
-            out[f"{kind}_IoU_{class_set}_{name}"] = value
-    return out
+    """MLflow metrics of a summary: ``mIoU/<kind>/<set>``, ``IoU/<kind>/<set>/<class>``...
+
+    The keys come from :mod:`tasks.metric_keys`, the one place that builds them.
+    """
+    return metric_keys.summary_metrics(summary, kind, class_set, per_class=per_class)
 
 
 def accumulate(outcomes: list[FrameOutcome], num_classes: int) -> dict[str, ConfusionAccumulator]:

@@ -1,9 +1,16 @@
 """MLflow logging: one run per campaign run, a nested run per trajectory.
 
 The tracking store is ``$MLFLOW_TRACKING_URI`` when set, else a local SQLite store
-``$AUTOSEG_HOME/mlflow.db`` with artifacts under ``$AUTOSEG_HOME/mlartifacts``. The client API
-with explicit run ids is used throughout (no fluent "active run" state), so logging is safe from
-any thread or process.
+``$AUTOSEG_HOME/mlflow.db``. Artifacts go beside a SQLite store (``mlartifacts/`` in the
+database's folder, never ``./mlruns`` of the current folder); a tracking server stores them where
+it was told (``autoseg serve``: ``HOME/mlartifacts``). The client API with explicit run ids is used
+throughout (no fluent "active run" state), so logging is safe from any thread or process.
+
+Set up for review: experiments are model-development experiments (MLflow 3's
+``mlflow.experimentKind`` tag, so the UI opens on runs and charts, not the GenAI overview), metric
+keys are grouped (:mod:`tasks.metric_keys`), run names start with what differs, and runs carry
+``autoseg.*`` tags (level, campaign, refiner, class set, trajectory, Prefect flow run, output
+folder) that the dashboard filters on.
 """
 
 from __future__ import annotations
@@ -38,22 +45,53 @@ def client() -> MlflowClient:
     return MlflowClient(tracking_uri=tracking_uri())
 
 
+EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
+"""MLflow 3's experiment type tag; without it the UI may infer a GenAI experiment."""
+MODEL_DEVELOPMENT = "custom_model_development"
+
+
+def artifact_root() -> Path | None:
+    """Where experiments keep artifacts: beside a SQLite store; None: the store or server decides."""
+    uri = tracking_uri()
+    if uri.startswith("sqlite:///"):
+        return Path(uri[len("sqlite:///") :]).resolve().parent / "mlartifacts"
+    return None
+
+
 def experiment_id(name: str) -> str:
-    """The id of experiment ``name``, created if needed (local artifact folder by default)."""
+    """The id of model-development experiment ``name``, created if needed."""
     c = client()
     exp = c.get_experiment_by_name(name)
     if exp is not None:
+        if exp.tags.get(EXPERIMENT_KIND_TAG) != MODEL_DEVELOPMENT:
+            c.set_experiment_tag(exp.experiment_id, EXPERIMENT_KIND_TAG, MODEL_DEVELOPMENT)
         return exp.experiment_id
-    location = None
-    if not os.environ.get("MLFLOW_TRACKING_URI"):
-        location = (runtime.autoseg_home() / "mlartifacts" / name).as_uri()
+    root = artifact_root()
+    location = (root / name).as_uri() if root else None
     try:
-        return c.create_experiment(name, artifact_location=location)
+        return c.create_experiment(
+            name, artifact_location=location, tags={EXPERIMENT_KIND_TAG: MODEL_DEVELOPMENT}
+        )
     except Exception:  # created concurrently by another process
         exp = c.get_experiment_by_name(name)
         if exp is None:
             raise
         return exp.experiment_id
+
+
+def review_tags(level: str, **values: str | None) -> dict[str, str]:
+    """``{"autoseg.level": level, "autoseg.<key>": value, ...}`` (None values left out)."""
+    tags = {"autoseg.level": level}
+    tags.update({f"autoseg.{k}": str(v) for k, v in values.items() if v is not None})
+    return tags
+
+
+def dashboard_url(run_id: str | None = None) -> str | None:
+    """The review dashboard (``$AUTOSEG_DASHBOARD_URL``), or its page of ``run_id``."""
+    base = os.environ.get("AUTOSEG_DASHBOARD_URL", "").rstrip("/")
+    if not base:
+        return None
+    return f"{base}/runs/{run_id}" if run_id else base
 
 
 def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
@@ -115,6 +153,10 @@ def start_run(
         all_tags.setdefault("autoseg.prefect_flow_run_id", flow_run_id)
     run = c.create_run(experiment_id(experiment), tags=all_tags)
     run_id = run.info.run_id
+    page = dashboard_url(parent_run_id or run_id)
+    if page:  # the run's page links the dashboard (its description, shown above the metrics)
+        c.set_tag(run_id, "autoseg.dashboard", page)
+        c.set_tag(run_id, "mlflow.note.content", f"Review on the autoseg dashboard: {page}")
     with _LOCK:
         _OPEN.setdefault(parent_run_id or run_id, set()).add(run_id)
         if parent_run_id is None and flow_run_id:

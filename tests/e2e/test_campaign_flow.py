@@ -93,19 +93,38 @@ def test_mlflow_parent_and_nested_trajectory_runs(flow_result):
     client = MlflowClient(tracking_uri=f"sqlite:///{home / 'mlflow.db'}")
     parent = client.get_run(result["mlflow_run_id"])
     assert parent.info.status == "FINISHED"
-    assert parent.data.metrics["refined_mIoU_cm6"] == pytest.approx(
+    assert parent.data.metrics["mIoU/refined/cm6"] == pytest.approx(
         result["refined"]["dataset_miou"]
     )
+    assert parent.data.metrics["mIoU/refined/cm6/trajectory_avg"] == pytest.approx(
+        result["refined"]["trajectory_averaged_miou"]
+    )
+    assert parent.data.metrics["frames/done"] == result["frames"]["done"]
     assert parent.data.params["run.refiner"] == "slic" and "camera.fx" in parent.data.params
+    # set up for review: model-development experiment, names starting with what differs, tags
+    exp = client.get_experiment(parent.info.experiment_id)
+    assert exp.tags["mlflow.experimentKind"] == "custom_model_development"
+    assert parent.info.run_name.startswith("slic cm6 | ")
+    assert parent.data.tags["autoseg.level"] == "campaign"
+    assert parent.data.tags["autoseg.refiner"] == "slic"
+    assert parent.data.tags["autoseg.class_set"] == "cm6"
+    # artifacts beside the SQLite store, not ./mlruns of the current folder
+    assert exp.artifact_location == (home / "mlartifacts" / exp.name).as_uri()
     children = client.search_runs(
         [parent.info.experiment_id],
         filter_string=f"tags.mlflow.parentRunId = '{parent.info.run_id}'",
     )
-    assert sorted(c.info.run_name for c in children) == sorted(result["trajectories"])
+    assert sorted(c.info.run_name for c in children) == sorted(
+        f"{tid} | slic cm6" for tid in result["trajectories"]
+    )
     for child in children:
-        assert (
-            "projected_mIoU_cm6" in child.data.metrics and "refined_mIoU_cm6" in child.data.metrics
+        tid = child.data.tags["autoseg.trajectory"]
+        assert child.data.tags["autoseg.level"] == "trajectory"
+        assert child.data.metrics["mIoU/refined/cm6"] == pytest.approx(
+            result["trajectories"][tid]["refined"]["miou"]
         )
+        assert "mIoU/projected/cm6" in child.data.metrics
+        assert "IoU/refined/cm6/water" in child.data.metrics
     artifacts = {a.path for a in client.list_artifacts(parent.info.run_id)}
     assert {"metrics.json", "legend.png", "confusion_refined.png"} <= artifacts
     for tid in result["trajectories"]:  # sample strips per trajectory, not overwriting each other

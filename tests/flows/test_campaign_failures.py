@@ -95,6 +95,14 @@ def test_no_mlflow_run_left_running_when_the_flow_fails(
     assert levels == ["campaign", "trajectory"]
     assert [r.info.status for r in runs] == ["FAILED", "FAILED"]
     assert all(r.data.tags.get("autoseg.prefect_flow_run_id") for r in runs)
+    # the Prefect flow run says what differs: campaign, refiner, class set
+    from prefect.client.orchestration import get_client
+
+    with get_client(sync_client=True) as client:
+        flow_run = client.read_flow_run(state.state_details.flow_run_id)
+    assert flow_run.name == f"{tiny_campaign.name} | none | cm6"
+    parent = next(r for r in runs if r.data.tags["autoseg.level"] == "campaign")
+    assert parent.data.tags["autoseg.prefect_flow_run_id"] == str(flow_run.id)
 
 
 @pytest.mark.slow
