@@ -341,6 +341,7 @@ def serve(
     host: Annotated[str, typer.Option(help="interface the servers bind")] = "127.0.0.1",
     prefect_port: Annotated[int, typer.Option(help="Prefect server port (UI + API)")] = 4200,
     mlflow_port: Annotated[int, typer.Option(help="MLflow server port")] = 5000,
+    dashboard_port: Annotated[int, typer.Option(help="review dashboard port")] = 8765,
     inbox: Annotated[
         Path | None, typer.Option(help="folder the inbox flow scans (default HOME/inbox)")
     ] = None,
@@ -352,7 +353,7 @@ def serve(
     ] = "*/2 * * * *",
     worker: Annotated[bool, typer.Option(help="start a process worker")] = True,
 ) -> None:
-    """Start the Prefect server + worker + deployments and the MLflow server; Ctrl-C stops all."""
+    """Start Prefect (server, worker, deployments), MLflow and the dashboard; Ctrl-C stops all."""
     from autoseg.serve import StackConfig, StackError
     from autoseg.serve import serve as run_stack
 
@@ -361,6 +362,7 @@ def serve(
         host=host,
         prefect_port=prefect_port,
         mlflow_port=mlflow_port,
+        dashboard_port=dashboard_port,
         inbox=inbox,
         outputs=outputs,
         inbox_cron=inbox_cron,

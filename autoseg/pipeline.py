@@ -36,7 +36,7 @@ from autoseg.outputs import (
     write_png_gray,
     write_png_rgb,
 )
-from autoseg.refine.regions import Protection, frame_regions, protect
+from autoseg.refine.regions import Protection, frame_regions, horizon_band, protect
 from autoseg.refine.registry import (
     LabelRefiner,
     RefinerChoice,
@@ -143,23 +143,32 @@ def refine_with_safeguards(
     projected: np.ndarray,
     regions: np.ndarray,
     protection: Protection | None = Protection(),  # noqa: B008 - frozen, immutable
+    *,
+    attitude_px: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray | None, int, tuple[int, ...]]:
     """Refine, with the safeguards of :mod:`autoseg.refine.regions` unless ``protection`` is None.
 
-    A voting refiner's segments vote per region; every refiner's output is then protected.
+    A voting refiner's segments vote per region; every refiner's output is then protected. The
+    horizon band is ``protection.horizon_band_sigmas * attitude_px`` pixels wide on each side
+    (``attitude_px``: the attitude sigma in pixels, ``f * sigma_attitude``).
 
     Returns:
         ``(labels, purity, crossed, restored)``: purity is None for refiners that do not vote.
     """
-    guard = protection is not None
     purity = None
+    band = None
+    if protection is not None:
+        band = horizon_band(regions, protection.horizon_band_sigmas * attitude_px)
     if isinstance(refiner, VoteRefiner):
-        refined, purity = refiner.refine_with_purity(image8, projected, regions if guard else None)
+        if protection is None:
+            refined, purity = refiner.refine_with_purity(image8, projected)
+        else:
+            refined, purity = refiner.refine_with_purity(image8, projected, regions, band)
     else:
         refined = refiner.refine(image8, projected)
     if protection is None:
         return refined, purity, 0, ()
-    p = protect(projected, refined, regions, protection)
+    p = protect(projected, refined, regions, protection, band=band)
     return p.labels, purity, p.crossed, p.restored
 
 
@@ -248,6 +257,9 @@ class FrameLabeler:
         self.refiner = refiner
         self.protection = Protection()
         self.sigmas = sigmas or PoseSigmas()
+        self.attitude_px = float(
+            0.5 * (camera.fx + camera.fy) * np.deg2rad(self.sigmas.attitude_deg)
+        )
         self.confidence_model = model_for(settings.class_set)
         self.renderer = LabelRenderer(camera)
 
@@ -283,6 +295,7 @@ class FrameLabeler:
             projected,
             regions,
             self.protection if self.settings.safeguards else None,
+            attitude_px=self.attitude_px,
         )
 
     def label(self, frame: np.ndarray, pose: FramePose) -> LabeledFrame:

@@ -37,7 +37,7 @@ from autoseg.metrics import (
 from autoseg.outputs import read_label_png
 from autoseg.pipeline import LabelSettings, campaign_labeler, frame_poses
 from autoseg.refine.base import vote_with_purity
-from autoseg.refine.regions import Protection, protect, split_segments
+from autoseg.refine.regions import Protection, horizon_band, protect, split_segments
 from autoseg.refine.registry import VoteRefiner, make_refiner, resolve_refiner
 from autoseg.site import load_prepared_terrain, prepare_terrain
 
@@ -59,6 +59,12 @@ def main() -> None:
     parser.add_argument("--sets", default="cm6,cm5,cm3")
     parser.add_argument("--max-frames", type=int, default=0, help="per trajectory, 0 = all")
     parser.add_argument("--no-confidence", action="store_true")
+    parser.add_argument(
+        "--band-sigmas",
+        type=float,
+        default=Protection().horizon_band_sigmas,
+        help="horizon band half-width in attitude sigmas (0: strict regions)",
+    )
     args = parser.parse_args()
     sets = args.sets.split(",")
 
@@ -81,11 +87,12 @@ def main() -> None:
     hists = {(label, cs): np.zeros((256, 2), np.int64) for label, _, _ in specs for cs in sets}
     times: dict[str, list[float]] = {"render": [], "safeguards": [], "confidence": []}
     times.update({label: [] for label, _, _ in specs})
-    protection = Protection()
+    protection = Protection(horizon_band_sigmas=args.band_sigmas)
     settings = LabelSettings(refiner="none", class_set="cm6")
     with campaign_labeler(camp, terrain, meta["landcover_scheme"], settings) as labeler:
         focal = 0.5 * (labeler.camera.fx + labeler.camera.fy)
         res = abs(terrain.landcover_transform.a)
+        band_px = args.band_sigmas * focal * np.deg2rad(sigmas.attitude_deg)
         for traj in camp.trajectories:
             frames = traj.frames[: args.max_frames or None]
             poses = frame_poses(camp, traj, frames, terrain)
@@ -95,6 +102,7 @@ def main() -> None:
                 proj = labeler.render(pose)
                 times["render"].append(time.perf_counter() - t0)
                 raw_truth = read_label_png(frame.label_path)
+                band = horizon_band(proj.regions, band_px)
                 projected = {cs: down[cs][proj.projected] for cs in sets}
                 truth = {cs: truth_luts[cs][raw_truth] for cs in sets}
                 for cs in sets:
@@ -107,8 +115,10 @@ def main() -> None:
                         segments = refiner.generator.generate(image8)
                         split = split_segments(segments, proj.regions)
                         for cs in sets:
-                            plain, _ = vote_with_purity(projected[cs], segments)
+                            plain, plain_purity = vote_with_purity(projected[cs], segments)
                             guarded, purity = vote_with_purity(projected[cs], split)
+                            guarded = np.where(band, plain, guarded)
+                            purity = np.where(band, plain_purity, purity)
                             out[cs] = (plain, guarded, purity)
                     else:
                         for cs in sets:
@@ -118,7 +128,9 @@ def main() -> None:
                     for cs in sets:
                         plain, guarded, purity = out[cs]
                         t0 = time.perf_counter()
-                        guarded = protect(projected[cs], guarded, proj.regions, protection).labels
+                        guarded = protect(
+                            projected[cs], guarded, proj.regions, protection, band=band
+                        ).labels
                         times["safeguards"].append(time.perf_counter() - t0)
                         acc[(f"{label} plain", cs, traj.id)].update(plain, truth[cs])
                         acc[(f"{label} guarded", cs, traj.id)].update(guarded, truth[cs])
@@ -144,7 +156,8 @@ def main() -> None:
     auto = resolve_refiner("auto", {}, environ={})
     print(
         f"campaign {camp.config.name}: {len(camp.trajectories)} trajectories, {n_frames} frames, "
-        f"{labeler.camera.width}x{labeler.camera.height}; auto = {auto.name}\n"
+        f"{labeler.camera.width}x{labeler.camera.height}; auto = {auto.name}; horizon band "
+        f"{args.band_sigmas} attitude sigmas = {band_px:.1f} px\n"
     )
     print("| labels | " + " | ".join(f"{cs.upper()} dataset / traj-avg" for cs in sets) + " |")
     print("|---|" + "---:|" * len(sets))

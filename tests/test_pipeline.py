@@ -140,6 +140,7 @@ def test_settings_fingerprint_changes_with_settings():
 def test_labeler_keeps_the_sky_and_terrain_apart_and_says_which_refiner(setup):
     camp, traj, poses, make = setup
     from autoseg import thermal
+    from autoseg.refine.regions import horizon_band
 
     sky = 5  # CM-6
     with make("slic") as labeler:
@@ -148,8 +149,11 @@ def test_labeler_keeps_the_sky_and_terrain_apart_and_says_which_refiner(setup):
             result = labeler.label(thermal.read_frame(frame.path), pose)
             in_sky = result.regions == 1
             assert in_sky.any() and (result.projected[in_sky] == sky).all()
-            assert (result.refined[in_sky] == sky).all()
-            assert not (result.refined[~in_sky] == sky).any()
+            width = labeler.protection.horizon_band_sigmas * labeler.attitude_px
+            assert 3 < width < 30  # pixels: 3 sigmas of 0.5 deg at this camera's focal length
+            band = horizon_band(result.regions, width)
+            assert (result.refined[in_sky & ~band] == sky).all()
+            assert not (result.refined[~in_sky & ~band] == sky).any()
             assert result.purity is not None and np.nanmax(result.purity) <= 1.0
             assert result.depth.shape == result.refined.shape and (result.depth > 0).any()
     with make("auto") as labeler:

@@ -12,7 +12,9 @@ erases the sky. Two rules keep any refiner honest:
    neither turn terrain into sky nor sky into terrain. After any refiner (vote, CRF, SAM, a
    third-party one), a pixel whose refined class the projection never gave in its region gets its
    projected label back (:func:`protect`): the sky region stays sky, and sky cannot appear on the
-   ground.
+   ground. The projected horizon is itself only as good as the pose: within a **horizon band**
+   (:func:`horizon_band`, a few attitude sigmas in pixels either side of it) a refiner may still
+   move it onto the thermal edge: there whole segments vote and nothing is undone.
 2. **Keep a class.** A class the projection gave to at least :attr:`Protection.min_class_fraction`
    of the frame, which the refiner left with less than :attr:`Protection.keep_fraction` of its
    projected pixels (no segment carried a majority of it), keeps its projected pixels.
@@ -62,6 +64,23 @@ def _check_regions(regions: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return regions
 
 
+def horizon_band(regions: np.ndarray, width_px: float) -> np.ndarray:
+    """Pixels within ``width_px`` of the sky / ground border (both sides); bool ``(H, W)``."""
+    regions = np.asarray(regions)
+    border = np.zeros(regions.shape, dtype=bool)
+    dv = regions[1:] != regions[:-1]
+    border[1:] |= dv
+    border[:-1] |= dv
+    dh = regions[:, 1:] != regions[:, :-1]
+    border[:, 1:] |= dh
+    border[:, :-1] |= dh
+    if width_px <= 0 or not border.any():
+        return np.zeros(regions.shape, dtype=bool)
+    from scipy.ndimage import distance_transform_edt
+
+    return distance_transform_edt(~border) <= width_px
+
+
 def split_segments(segments: Segments, regions: np.ndarray) -> Segments:
     """Split every segment along region borders (a segment's sky and ground parts part ways).
 
@@ -93,10 +112,13 @@ class Protection:
             pixels is protected (0.005: about 1,600 pixels of a 640 x 512 frame).
         keep_fraction: a protected class left with less than this share of its projected pixels
             gets its projected pixels back.
+        horizon_band_sigmas: half-width of the horizon band, in attitude sigmas (converted to
+            pixels by the caller: ``f * sigma_attitude``).
     """
 
     min_class_fraction: float = 0.005
     keep_fraction: float = 0.25
+    horizon_band_sigmas: float = 3.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_class_fraction <= 1.0:
@@ -128,6 +150,7 @@ def protect(
     regions: np.ndarray,
     rule: Protection | None = None,
     *,
+    band: np.ndarray | None = None,
     unknown: int = UNKNOWN,
 ) -> Protected:
     """Undo what a refiner may not do: cross the horizon, or erase a large projected class.
@@ -137,6 +160,8 @@ def protect(
         refined: uint8 ``(H, W)`` the refiner's labels.
         regions: ``(H, W)`` :data:`GROUND` / :data:`SKY` (:func:`frame_regions`).
         rule: thresholds of the keep-a-class rule (default :class:`Protection`).
+        band: bool ``(H, W)`` horizon band (:func:`horizon_band`) where the region rule is not
+            applied; None: none.
         unknown: the unknown id (never protected).
 
     Returns:
@@ -153,6 +178,8 @@ def protect(
     for r in range(NUM_REGIONS):
         inside = regions == r
         allowed = np.bincount(projected[inside].ravel(), minlength=256) > 0
+        if band is not None:
+            inside &= ~band
         bad = inside & ~allowed[out]
         n = int(bad.sum())
         if n:
