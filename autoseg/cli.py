@@ -11,6 +11,7 @@ from typing import Annotated
 
 import typer
 
+from autoseg.importers.cli import app as import_app
 from autoseg.refine.registry import AUTO, refiner_choices
 
 app = typer.Typer(
@@ -389,6 +390,9 @@ def report(
     except (FileNotFoundError, ValueError) as exc:
         _user_error(exc)
     typer.echo(f"report written to {path} (open it in a browser; no server needed)")
+
+
+app.add_typer(import_app, name="import")  # autoseg import <kind> ... (autoseg/importers/cli.py)
 
 
 def main() -> None:

@@ -1,0 +1,271 @@
+"""PX4 ULog (``.ulg``) -> campaign, read with pyulog (conventions: docs/importers.md#px4).
+
+* Position: ``vehicle_global_position`` (``lat``/``lon`` degrees, ``alt`` metres AMSL:
+  ``poses.altitude: orthometric``), else ``sensor_gps`` / ``vehicle_gps_position`` (raw GNSS,
+  ``alt_ellipsoid`` / ``altitude_ellipsoid_m``: ``poses.altitude: ellipsoid``, N per pose from
+  EGM96 unless a grid is named). Fixes below 3D (``fix_type < 3``) are dropped.
+* Attitude: ``vehicle_attitude.q[0..3]``, Hamilton ``(w, x, y, z)`` rotating body FRD vectors
+  into NED: exactly autoseg's ``q_ned_body``, written as it is.
+* Time: PX4's ``timestamp`` (microseconds since boot) / 1e6 -> seconds, for poses and frames.
+* Frames: ``camera_capture`` (else ``camera_trigger``) times, the n-th capture to the n-th frame
+  of the folder in name order; or a frame-times CSV (``frame,timestamp`` on the camera's clock)
+  plus ``clock_offset_s`` (log time = camera time + offset).
+
+The pose log is written at the union of the position and attitude sample times (position linear,
+attitude SLERP at the other topic's times), so interpolating it reproduces both topics exactly at
+their own samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autoseg.geo.rotations import slerp
+from autoseg.importers._campaign import (
+    ImportedCampaign,
+    ImportedFrame,
+    ImportedTrajectory,
+    ImportInputError,
+    default_sources,
+)
+from autoseg.importers.frames import frame_files, read_frame_times
+
+GPS_TOPICS = ("sensor_gps", "vehicle_gps_position")
+TRIGGER_TOPICS = ("camera_capture", "camera_trigger")
+
+
+@dataclass(frozen=True)
+class Track:
+    """Position samples: seconds, degrees, metres, and the datum of ``alt``."""
+
+    t: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    alt: np.ndarray
+    datum: str
+    topic: str
+
+
+def _read(path: Path):  # noqa: ANN202 (pyulog.ULog)
+    from pyulog import ULog
+
+    if not path.is_file():
+        raise ImportInputError(f"{path}: no such ULog file")
+    try:
+        return ULog(str(path))
+    except Exception as exc:  # pyulog raises bare Exceptions on a bad header
+        raise ImportInputError(f"{path}: not a readable ULog file ({exc})") from exc
+
+
+def _topic(ulog, name: str) -> dict[str, np.ndarray] | None:  # noqa: ANN001
+    sets = [d for d in ulog.data_list if d.name == name]
+    if not sets:
+        return None
+    return min(sets, key=lambda d: d.multi_id).data  # instance 0 (the primary)
+
+
+def _seconds(us: np.ndarray) -> np.ndarray:
+    return np.asarray(us, dtype=np.float64) / 1e6
+
+
+def read_position(ulog, path: Path, source: str = "auto") -> Track:  # noqa: ANN001
+    """Position track from ``vehicle_global_position`` or a raw GNSS topic (``source``).
+
+    Args:
+        ulog: a ``pyulog.ULog``.
+        path: the log's path (for messages).
+        source: ``auto`` (global position, else GNSS), ``global`` or ``gps``.
+    """
+    if source in ("auto", "global"):
+        d = _topic(ulog, "vehicle_global_position")
+        if d is not None:
+            return Track(
+                _seconds(d["timestamp"]),
+                np.asarray(d["lat"], dtype=np.float64),
+                np.asarray(d["lon"], dtype=np.float64),
+                np.asarray(d["alt"], dtype=np.float64),
+                "orthometric",
+                "vehicle_global_position",
+            )
+        if source == "global":
+            raise ImportInputError(
+                f"{path}: no vehicle_global_position topic; use the GNSS topic (--position gps)"
+            )
+    for name in GPS_TOPICS:
+        d = _topic(ulog, name)
+        if d is None:
+            continue
+        if "latitude_deg" in d:
+            lat, lon = d["latitude_deg"], d["longitude_deg"]
+            alt = d["altitude_ellipsoid_m"]
+        else:  # PX4 <= 1.14: int32 1e-7 degrees, int32 millimetres
+            lat, lon = d["lat"] * 1e-7, d["lon"] * 1e-7
+            alt = d["alt_ellipsoid"] * 1e-3
+        keep = np.ones(len(d["timestamp"]), dtype=bool)
+        if "fix_type" in d:
+            keep = d["fix_type"] >= 3
+        if not keep.any():
+            raise ImportInputError(f"{path}: {name} holds no 3D fix (fix_type >= 3)")
+        return Track(
+            _seconds(d["timestamp"])[keep],
+            np.asarray(lat, dtype=np.float64)[keep],
+            np.asarray(lon, dtype=np.float64)[keep],
+            np.asarray(alt, dtype=np.float64)[keep],
+            "ellipsoid",
+            name,
+        )
+    raise ImportInputError(
+        f"{path}: no position topic (vehicle_global_position, sensor_gps or "
+        "vehicle_gps_position); log one of them (SDLOG_PROFILE default) and fly again"
+    )
+
+
+def read_attitude(ulog, path: Path) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+    """``vehicle_attitude``: seconds and ``q_ned_body`` ``(N, 4)`` (w, x, y, z), normalised."""
+    d = _topic(ulog, "vehicle_attitude")
+    if d is None:
+        raise ImportInputError(f"{path}: no vehicle_attitude topic; the attitude is needed")
+    q = np.stack([d[f"q[{i}]"] for i in range(4)], axis=1).astype(np.float64)
+    n = np.linalg.norm(q, axis=1)
+    good = np.isfinite(n) & (np.abs(n - 1) < 1e-2)
+    return _seconds(d["timestamp"])[good], q[good] / n[good, None]
+
+
+def trigger_times(ulog, path: Path) -> tuple[np.ndarray, str] | None:  # noqa: ANN001
+    """Capture times (s) from ``camera_capture`` (successful ones) or ``camera_trigger``."""
+    for name in TRIGGER_TOPICS:
+        d = _topic(ulog, name)
+        if d is None:
+            continue
+        keep = np.ones(len(d["timestamp"]), dtype=bool)
+        if name == "camera_capture" and "result" in d:
+            keep = d["result"] > 0
+        return _seconds(d["timestamp"])[keep], name
+    return None
+
+
+def _unique_increasing(t: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    order = np.argsort(t, kind="stable")
+    t = t[order]
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    return (t[keep], *(a[order][keep] for a in arrays))
+
+
+def merge(track: Track, t_att: np.ndarray, q_att: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Pose samples at the union of both topics' times inside their common span.
+
+    Returns ``t, lat, lon, alt, q``: position linearly interpolated at attitude times and the
+    attitude SLERPed at position times (the pose log's own interpolation rules).
+    """
+    tp, lat, lon, alt = _unique_increasing(track.t, track.lat, track.lon, track.alt)
+    ta, qa = _unique_increasing(t_att, q_att)
+    lo, hi = max(tp[0], ta[0]), min(tp[-1], ta[-1])
+    if not lo < hi:
+        raise ImportInputError(
+            f"position ({track.topic}, {tp[0]:.3f}..{tp[-1]:.3f} s) and vehicle_attitude "
+            f"({ta[0]:.3f}..{ta[-1]:.3f} s) do not overlap in time"
+        )
+    t = np.union1d(tp[(tp >= lo) & (tp <= hi)], ta[(ta >= lo) & (ta <= hi)])
+    i = np.clip(np.searchsorted(ta, t, side="right") - 1, 0, len(ta) - 2)
+    frac = np.clip((t - ta[i]) / (ta[i + 1] - ta[i]), 0.0, 1.0)
+    q = slerp(qa[i], qa[i + 1], frac)
+    return t, np.interp(t, tp, lat), np.interp(t, tp, lon), np.interp(t, tp, alt), q
+
+
+def import_px4(
+    log: str | Path,
+    frames_dir: str | Path,
+    camera: dict[str, Any],
+    *,
+    frame_times: str | Path | None = None,
+    clock_offset_s: float = 0.0,
+    position: str = "auto",
+    name: str | None = None,
+    trajectory_id: str | None = None,
+    sources: dict[str, Any] | None = None,
+    labels: dict[str, Any] | None = None,
+) -> ImportedCampaign:
+    """Read a PX4 ULog and a folder of thermal frames into an :class:`ImportedCampaign`.
+
+    Args:
+        log: the ``.ulg`` file.
+        frames_dir: folder of thermal frames (PNG / TIFF, one channel).
+        camera: the ``camera:`` block of campaign.yaml (intrinsics and mount).
+        frame_times: CSV ``frame,timestamp`` (seconds on the camera's clock); without it the
+            frames are matched in name order to ``camera_capture`` / ``camera_trigger``.
+        clock_offset_s: log time = frame time + this (with ``frame_times``).
+        position: ``auto``, ``global`` (vehicle_global_position) or ``gps`` (raw GNSS).
+        name: the campaign's name (default: the log's stem).
+        trajectory_id: the trajectory folder's name (default: the log's stem).
+        sources: the ``sources`` block (default :func:`default_sources`).
+        labels: the ``labels`` block, if ground truth is added later.
+    """
+    log = Path(log)
+    ulog = _read(log)
+    track = read_position(ulog, log, position)
+    t_att, q_att = read_attitude(ulog, log)
+    t, lat, lon, alt, q = merge(track, t_att, q_att)
+    files = frame_files(Path(frames_dir), camera)
+    if frame_times is not None:
+        times = read_frame_times(Path(frame_times), files)
+        frame_t = np.array([times[f.name] for f in files]) + clock_offset_s
+        timing = f"{frame_times} + {clock_offset_s} s"
+    else:
+        found = trigger_times(ulog, log)
+        if found is None:
+            raise ImportInputError(
+                f"{log}: no camera_capture or camera_trigger topic; give the frames' times "
+                "(--frame-times CSV with frame,timestamp and --clock-offset)"
+            )
+        trig, topic = found
+        if len(trig) != len(files):
+            raise ImportInputError(
+                f"{log}: {topic} has {len(trig)} captures but {frames_dir} holds {len(files)} "
+                "frames; remove the extra frames or give --frame-times"
+            )
+        frame_t = np.sort(trig)
+        timing = topic
+    outside = [f"{f.name} ({ft:.3f} s)" for f, ft in zip(files, frame_t, strict=True)]
+    outside = [o for o, ft in zip(outside, frame_t, strict=True) if not t[0] <= ft <= t[-1]]
+    if outside:
+        raise ImportInputError(
+            f"{len(outside)} frame(s) outside the log's pose span {t[0]:.3f}..{t[-1]:.3f} s "
+            f"({log}): {outside[:5]}; check --clock-offset or the frame times"
+        )
+    poses: dict[str, Any] = {"attitude": "body_to_ned", "altitude": track.datum}
+    traj = ImportedTrajectory(
+        id=trajectory_id or log.stem,
+        t=t,
+        lat=lat,
+        lon=lon,
+        alt=alt,
+        q_wxyz=q,
+        frames=[ImportedFrame(f, float(ft)) for f, ft in zip(files, frame_t, strict=True)],
+    )
+    provenance = {
+        "importer": "px4",
+        "log": str(log),
+        "position_topic": track.topic,
+        "altitude_datum": track.datum,
+        "attitude_topic": "vehicle_attitude",
+        "frame_times": timing,
+        "poses": int(len(t)),
+        "frames": len(files),
+        "not_recovered": [
+            "camera intrinsics and mount (not in a ULog; from the camera file given)",
+            "gimbal attitude (gimbal_device_attitude_status is not read; fixed mount assumed)",
+        ],
+    }
+    return ImportedCampaign(
+        name=name or log.stem,
+        camera=camera,
+        poses=poses,
+        sources=sources or default_sources(),
+        trajectories=[traj],
+        labels=labels,
+        provenance=provenance,
+    )
