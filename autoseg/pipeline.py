@@ -148,9 +148,12 @@ def refine_with_safeguards(
 ) -> tuple[np.ndarray, np.ndarray | None, int, tuple[int, ...]]:
     """Refine, with the safeguards of :mod:`autoseg.refine.regions` unless ``protection`` is None.
 
-    A voting refiner's segments vote per region; every refiner's output is then protected. The
-    horizon band is ``protection.horizon_band_sigmas * attitude_px`` pixels wide on each side
-    (``attitude_px``: the attitude sigma in pixels, ``f * sigma_attitude``).
+    A voting refiner's segments vote per region (everywhere: a segment's vote knows nothing of
+    thermal edges, so letting whole segments vote near the horizon brings SLIC's sky-over-terrain
+    back); every refiner's output is then protected outside the horizon band, which is
+    ``protection.horizon_band_sigmas * attitude_px`` pixels wide on each side (``attitude_px``:
+    the attitude sigma in pixels, ``f * sigma_attitude``), so that a refiner that follows thermal
+    edges (crf) may still move a pose-shifted horizon.
 
     Returns:
         ``(labels, purity, crossed, restored)``: purity is None for refiners that do not vote.
@@ -163,7 +166,7 @@ def refine_with_safeguards(
         if protection is None:
             refined, purity = refiner.refine_with_purity(image8, projected)
         else:
-            refined, purity = refiner.refine_with_purity(image8, projected, regions, band)
+            refined, purity = refiner.refine_with_purity(image8, projected, regions)
     else:
         refined = refiner.refine(image8, projected)
     if protection is None:

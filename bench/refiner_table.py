@@ -115,10 +115,8 @@ def main() -> None:
                         segments = refiner.generator.generate(image8)
                         split = split_segments(segments, proj.regions)
                         for cs in sets:
-                            plain, plain_purity = vote_with_purity(projected[cs], segments)
+                            plain, _ = vote_with_purity(projected[cs], segments)
                             guarded, purity = vote_with_purity(projected[cs], split)
-                            guarded = np.where(band, plain, guarded)
-                            purity = np.where(band, plain_purity, purity)
                             out[cs] = (plain, guarded, purity)
                     else:
                         for cs in sets:

@@ -13,8 +13,11 @@ erases the sky. Two rules keep any refiner honest:
    third-party one), a pixel whose refined class the projection never gave in its region gets its
    projected label back (:func:`protect`): the sky region stays sky, and sky cannot appear on the
    ground. The projected horizon is itself only as good as the pose: within a **horizon band**
-   (:func:`horizon_band`, a few attitude sigmas in pixels either side of it) a refiner may still
-   move it onto the thermal edge: there whole segments vote and nothing is undone.
+   (:func:`horizon_band`, a few attitude sigmas in pixels either side of it) :func:`protect`
+   undoes nothing, so a refiner that follows thermal edges (the frame CRF) may still move the
+   horizon onto the edge. The vote stays split there too: a segment's majority knows nothing
+   of edges (letting whole segments vote in a 12 px band costs SLIC 0.03 CM-6 and 0.06 CM-3
+   trajectory-averaged mIoU on the tuning campaign).
 2. **Keep a class.** A class the projection gave to at least :attr:`Protection.min_class_fraction`
    of the frame, which the refiner left with less than :attr:`Protection.keep_fraction` of its
    projected pixels (no segment carried a majority of it), keeps its projected pixels.

@@ -85,37 +85,23 @@ class VoteRefiner:
         return self.generator.name
 
     def refine(
-        self,
-        image: np.ndarray,
-        projected: np.ndarray,
-        regions: np.ndarray | None = None,
-        band: np.ndarray | None = None,
+        self, image: np.ndarray, projected: np.ndarray, regions: np.ndarray | None = None
     ) -> np.ndarray:
         """Segment ``image`` and give each segment its most frequent projected class.
 
         With ``regions`` (:func:`autoseg.refine.regions.frame_regions`), each segment's sky and
-        ground parts vote separately, except in the horizon ``band`` (bool mask,
-        :func:`autoseg.refine.regions.horizon_band`), where whole segments vote.
+        ground parts vote separately.
         """
-        return self.refine_with_purity(image, projected, regions, band)[0]
+        return self.refine_with_purity(image, projected, regions)[0]
 
     def refine_with_purity(
-        self,
-        image: np.ndarray,
-        projected: np.ndarray,
-        regions: np.ndarray | None = None,
-        band: np.ndarray | None = None,
+        self, image: np.ndarray, projected: np.ndarray, regions: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`refine`, and each pixel's vote purity (:func:`~autoseg.refine.base.vote_with_purity`)."""
         segments = self.generator.generate(image)
-        if regions is None:
-            return vote_with_purity(projected, segments)
-        labels, purity = vote_with_purity(projected, split_segments(segments, regions))
-        if band is not None and band.any():
-            whole, whole_purity = vote_with_purity(projected, segments)
-            labels = np.where(band, whole, labels)
-            purity = np.where(band, whole_purity, purity)
-        return labels, purity
+        if regions is not None:
+            segments = split_segments(segments, regions)
+        return vote_with_purity(projected, segments)
 
 
 Factory = Callable[..., Any]

@@ -154,27 +154,3 @@ def test_horizon_band_lets_a_refiner_move_the_horizon_a_little_but_not_far():
     np.testing.assert_array_equal(p.labels[3], S)
     np.testing.assert_array_equal(p.labels[6, :3], T)
     assert p.crossed == 3
-
-
-def test_in_the_band_whole_segments_vote():
-    from autoseg.refine.regions import horizon_band
-
-    render, projected = _horizon_frame()
-    regions = frame_regions(render)
-
-    class Rows:
-        name = "rows"
-
-        def generate(self, image):
-            seg = np.zeros(image.shape, dtype=np.int32)
-            seg[2:5] = 1  # rows 2-4: 10 sky, 10 unknown, 7 trees + 3 water: sky wins, 10 to 7
-            seg[5:] = 2
-            return Segments(label_map=seg)
-
-    image = np.zeros((8, 10), dtype=np.uint8)
-    refiner = VoteRefiner(Rows())
-    strict = refiner.refine(image, projected, regions)
-    assert (strict[2] == S).all() and (strict[3:5] == T).all()
-    banded = refiner.refine(image, projected, regions, horizon_band(regions, 1.0))
-    assert (banded[2:5] == S).all()  # rows 2-4 lie in the band: the whole segment's vote
-    assert (banded[5:] != S).all()
