@@ -5,9 +5,11 @@ Started in this order, each waited for before the next:
 1. the Prefect server (UI + REST API; SQLite database under ``PREFECT_HOME``);
 2. the MLflow tracking server (SQLite backend ``HOME/mlflow.db``, artifacts proxied into
    ``HOME/mlartifacts``);
-3. the deployments of ``deployments/prefect.yaml`` (``deployments/deploy.py``: the process work
+3. the review dashboard (``python -m dashboard``: campaign runs and per-trajectory mIoU, read
+   from the MLflow server);
+4. the deployments of ``deployments/prefect.yaml`` (``deployments/deploy.py``: the process work
    pool, the campaign deployment, the scheduled inbox deployment);
-4. a process worker for the pool (flow runs log to the MLflow server).
+5. a process worker for the pool (flow runs log to the MLflow server and link the dashboard).
 
 Every child runs in its own process group, with its output in ``HOME/logs/<name>.log``; stopping
 (Ctrl-C, SIGTERM, or leaving the :class:`Stack` context) sends SIGINT to the worker's group
@@ -43,12 +45,14 @@ class StackConfig:
         host: interface every server binds (127.0.0.1: this machine only).
         prefect_port: Prefect server port (UI and ``/api``).
         mlflow_port: MLflow server port.
+        dashboard_port: review dashboard port.
         pool: the work pool (as in prefect.yaml's ``AUTOSEG_POOL``).
         inbox: folder the scheduled inbox flow scans (default ``HOME/inbox``).
         outputs: where inbox-started campaign runs write (default ``HOME/outputs``).
         inbox_cron: the inbox flow's schedule.
         worker: start a worker.
         deploy: apply the deployments.
+        dashboard: start the review dashboard.
         env: extra environment for every child (e.g. ``PREFECT_WORKER_QUERY_SECONDS``).
         startup_timeout_s: how long a server may take to answer its health check.
     """
@@ -57,12 +61,14 @@ class StackConfig:
     host: str = "127.0.0.1"
     prefect_port: int = 4200
     mlflow_port: int = 5000
+    dashboard_port: int = 8765
     pool: str = "autoseg"
     inbox: Path | None = None
     outputs: Path | None = None
     inbox_cron: str = "*/2 * * * *"
     worker: bool = True
     deploy: bool = True
+    dashboard: bool = True
     env: dict[str, str] = field(default_factory=dict)
     startup_timeout_s: float = 120.0
 
@@ -80,6 +86,11 @@ class StackConfig:
     def mlflow_url(self) -> str:
         """The MLflow UI and tracking URI."""
         return f"http://{self.host}:{self.mlflow_port}"
+
+    @property
+    def dashboard_url(self) -> str:
+        """The review dashboard."""
+        return f"http://{self.host}:{self.dashboard_port}"
 
 
 def port_free(host: str, port: int) -> bool:
@@ -135,7 +146,10 @@ class Stack:
                 "PREFECT_SERVER_API_HOST": c.host,
                 "PREFECT_SERVER_API_PORT": str(c.prefect_port),
                 "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+                "PREFECT_SERVER_UI_SHOW_PROMOTIONAL_CONTENT": "false",
+                "AUTOSEG_PREFECT_UI_URL": c.prefect_url,
                 "MLFLOW_TRACKING_URI": c.mlflow_url,
+                **({"AUTOSEG_DASHBOARD_URL": c.dashboard_url} if c.dashboard else {}),
                 "MLFLOW_DISABLE_TELEMETRY": "true",
                 "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false",
                 "PYOPENGL_PLATFORM": env.get("PYOPENGL_PLATFORM", "egl"),
@@ -186,7 +200,10 @@ class Stack:
     def start(self) -> Stack:
         """Start everything (see the module docstring); raises :class:`StackError`."""
         c = self.config
-        for port, what in ((c.prefect_port, "Prefect"), (c.mlflow_port, "MLflow")):
+        ports = [(c.prefect_port, "Prefect"), (c.mlflow_port, "MLflow")]
+        if c.dashboard:
+            ports.append((c.dashboard_port, "dashboard"))
+        for port, what in ports:
             if not port_free(c.host, port):
                 raise StackError(
                     f"port {c.host}:{port} for the {what} server is in use; stop what "
@@ -230,6 +247,25 @@ class Stack:
             )
             self._wait_http("prefect-server", f"{c.prefect_api_url}/health")
             self._wait_http("mlflow-server", f"{c.mlflow_url}/health")
+            if c.dashboard:
+                self._spawn(
+                    "dashboard",
+                    [
+                        sys.executable,
+                        "-m",
+                        "dashboard",
+                        "--host",
+                        c.host,
+                        "--port",
+                        str(c.dashboard_port),
+                        "--tracking-uri",
+                        c.mlflow_url,
+                        "--prefect-url",
+                        c.prefect_url,
+                    ],
+                    env,
+                )
+                self._wait_http("dashboard", f"{c.dashboard_url}/health")
             if c.deploy:
                 done = subprocess.run(
                     [sys.executable, str(DEPLOY_SCRIPT)],
@@ -267,7 +303,9 @@ class Stack:
 
     def stop(self, timeout_s: float = 20.0) -> None:
         """Stop every child (worker first) and wait for it; nothing is left running."""
-        order = [n for n in ("worker", "mlflow-server", "prefect-server") if n in self.procs]
+        order = [
+            n for n in ("worker", "dashboard", "mlflow-server", "prefect-server") if n in self.procs
+        ]
         order += [n for n in self.procs if n not in order]
         for name in order:
             proc = self.procs[name]
@@ -285,11 +323,15 @@ class Stack:
     def urls(self) -> dict[str, str]:
         """Where to look."""
         c = self.config
-        return {
-            "Prefect UI": c.prefect_url,
-            "Prefect API": c.prefect_api_url,
-            "MLflow UI": c.mlflow_url,
-        }
+        urls = {"Dashboard": c.dashboard_url} if c.dashboard else {}
+        urls.update(
+            {
+                "Prefect UI": c.prefect_url,
+                "Prefect API": c.prefect_api_url,
+                "MLflow UI": c.mlflow_url,
+            }
+        )
+        return urls
 
     def __enter__(self) -> Stack:
         return self.start()

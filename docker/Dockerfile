@@ -63,6 +63,7 @@ RUN pip install --no-cache-dir -r requirements.txt \
 COPY autoseg ./autoseg
 COPY tasks ./tasks
 COPY flows ./flows
+COPY dashboard ./dashboard
 COPY deployments ./deployments
 COPY docs ./docs
 RUN pip install --no-cache-dir --no-deps -e . \

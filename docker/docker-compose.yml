@@ -1,11 +1,13 @@
 # The autoseg operations stack: PostgreSQL (Prefect's and MLflow's database), the Prefect server
-# (UI + API), the MLflow tracking server (artifacts proxied into a volume), a one-shot job that
-# applies deployments/prefect.yaml, and a process worker. From the repository root:
+# (UI + API), the MLflow tracking server (artifacts proxied into a volume), the review dashboard,
+# a one-shot job that applies deployments/prefect.yaml, and a process worker. From the repository
+# root:
 #
 #   docker compose -f docker/docker-compose.yml up -d --build
 #   docker compose -f docker/docker-compose.yml --profile gpu up -d --build   # + a CUDA worker for SAM
 #
-# Prefect UI http://127.0.0.1:4200, MLflow UI http://127.0.0.1:5000 (bound to this machine only;
+# Dashboard http://127.0.0.1:8765, Prefect UI http://127.0.0.1:4200, MLflow UI
+# http://127.0.0.1:5000 (bound to this machine only;
 # change the host side of `ports:` to expose them). Campaigns copied into the `campaigns` volume
 # (or the folder AUTOSEG_CAMPAIGNS_DIR names) are picked up by the scheduled inbox flow.
 # See docs/operations.md.
@@ -27,6 +29,8 @@ x-autoseg-env: &autoseg-env
   AUTOSEG_POOL: autoseg
   AUTOSEG_INBOX_CRON: ${AUTOSEG_INBOX_CRON:-*/2 * * * *}
   PYOPENGL_PLATFORM: egl
+  # links in MLflow runs and Prefect artifacts, as a browser on this machine reaches them
+  AUTOSEG_DASHBOARD_URL: ${AUTOSEG_DASHBOARD_URL:-http://127.0.0.1:8765}
 
 services:
   postgres:
@@ -99,6 +103,37 @@ services:
       timeout: 5s
       retries: 30
       start_period: 20s
+    restart: unless-stopped
+
+  dashboard:
+    <<: *autoseg-image
+    command:
+      - python
+      - -m
+      - dashboard
+      - --host
+      - 0.0.0.0
+      - --port
+      - "8765"
+      - --tracking-uri
+      - http://mlflow-server:5000
+      - --mlflow-url
+      - http://127.0.0.1:5000
+      - --prefect-url
+      - http://127.0.0.1:4200
+    environment:
+      MLFLOW_DISABLE_TELEMETRY: "true"
+    ports:
+      - "127.0.0.1:8765:8765"
+    depends_on:
+      mlflow-server:
+        condition: service_healthy
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8765/health', timeout=3)"]
+      interval: 5s
+      timeout: 5s
+      retries: 30
+      start_period: 10s
     restart: unless-stopped
 
   deploy:

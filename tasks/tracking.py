@@ -50,6 +50,10 @@ EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
 MODEL_DEVELOPMENT = "custom_model_development"
 
 
+MLFLOW_UI_MODE = "workflowType=machine_learning"
+"""The query that opens MLflow 3's UI in its model-training mode (its default is GenAI)."""
+
+
 def artifact_root() -> Path | None:
     """Where experiments keep artifacts: beside a SQLite store; None: the store or server decides."""
     uri = tracking_uri()
@@ -207,7 +211,10 @@ def run_url(run_id: str) -> str:
     uri = tracking_uri()
     run = client().get_run(run_id)
     if uri.startswith("http"):
-        return f"{uri.rstrip('/')}/#/experiments/{run.info.experiment_id}/runs/{run_id}"
+        return (
+            f"{uri.rstrip('/')}/#/experiments/{run.info.experiment_id}/runs/{run_id}"
+            f"?{MLFLOW_UI_MODE}"
+        )
     return (
         f"mlflow ui --backend-store-uri {uri}  (experiment {run.info.experiment_id}, run {run_id})"
     )

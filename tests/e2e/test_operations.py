@@ -134,8 +134,8 @@ def test_outputs_metrics_and_artifacts(stack, ui_run):
         next(t["value"] for t in r["data"]["tags"] if t["key"] == "autoseg.level"): r for r in runs
     }
     child = {m["key"]: m["value"] for m in by_level["trajectory"]["data"]["metrics"]}
-    assert child["refined_mIoU_cm6"] == pytest.approx(traj["refined"]["miou"])
-    assert child["frames_done"] == traj["frames"]["done"]
+    assert child["mIoU/refined/cm6"] == pytest.approx(traj["refined"]["miou"])
+    assert child["frames/done"] == traj["frames"]["done"]
     parent_id = by_level["campaign"]["info"]["run_id"]
     files = [
         f["path"]
@@ -154,8 +154,23 @@ def test_outputs_metrics_and_artifacts(stack, ui_run):
     ).json()
     kinds = {a["key"]: a for a in arts}
     assert kinds["autoseg-miou"]["type"] == "markdown" and tid in kinds["autoseg-miou"]["data"]
-    # (Prefect stores a link artifact as markdown `[text](url)`)
-    assert (out / "report.html").as_uri() in kinds["autoseg-report"]["data"]
+    # (Prefect stores a link artifact as markdown `[text](url)`): the dashboard's copy, which a
+    # browser opens from the Prefect UI (a file:// link it refuses)
+    report_url = f"{stack.config.dashboard_url}/runs/{parent_id}/report"
+    assert f"({report_url})" in kinds["autoseg-report"]["data"]
+    page = httpx.get(report_url, timeout=30)
+    assert page.status_code == 200 and tid in page.text and "<table" in page.text
+    # the MLflow run links the dashboard; the experiment is a model-development one
+    tags = {t["key"]: t["value"] for t in by_level["campaign"]["data"]["tags"]}
+    assert tags["autoseg.dashboard"] == f"{stack.config.dashboard_url}/runs/{parent_id}"
+    assert tags["autoseg.dashboard"] in tags["mlflow.note.content"]
+    [exp] = [
+        e
+        for e in _mlflow(stack, "experiments/search", {"max_results": 10})["experiments"]
+        if e["name"] != "Default"
+    ]
+    exp_tags = {t["key"]: t["value"] for t in exp.get("tags", [])}
+    assert exp_tags.get("mlflow.experimentKind") == "custom_model_development", exp_tags
 
 
 def test_ui_run_produces_what_the_cli_produces(ui_run, tmp_path, monkeypatch):
@@ -202,31 +217,40 @@ def test_review_in_the_browser(stack, ui_run, capsys):
     exp = _mlflow(stack, "experiments/search", {"max_results": 10})["experiments"]
     exp_id = next(e["experiment_id"] for e in exp if e["name"] != "Default")
     runs = _mlflow(stack, "runs/search", {"experiment_ids": [exp_id]})["runs"]
-    parent = next(r for r in runs if r["info"]["run_name"] != tid)
-    child = next(r for r in runs if r["info"]["run_name"] == tid)
+
+    def level(r):
+        return next(t["value"] for t in r["data"]["tags"] if t["key"] == "autoseg.level")
+
+    parent = next(r for r in runs if level(r) == "campaign")
+    child = next(r for r in runs if level(r) == "trajectory")
+    assert child["info"]["run_name"] == f"{tid} | none cm6"
+    assert parent["info"]["run_name"].startswith("none cm6 | ")
     mlflow = stack.config.mlflow_url
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
         try:
             page = browser.new_page(viewport={"width": 1600, "height": 1000})
             # the experiment's runs: the campaign run, expanded, lists its trajectory run
-            page.goto(f"{mlflow}/#/experiments/{exp_id}/runs")
+            page.goto(f"{mlflow}/#/experiments/{exp_id}/runs?workflowType=machine_learning")
             row = page.locator("[role=row]", has_text=parent["info"]["run_name"]).first
             row.wait_for(timeout=90_000)
             row.locator("[col-id='attributes.`Run Name`'] button").first.click()
-            page.get_by_text(tid, exact=True).first.wait_for(timeout=30_000)
+            page.get_by_text(f"{tid} | none cm6", exact=True).first.wait_for(timeout=30_000)
             page.screenshot(path=str(shots / "mlflow-runs.png"))
             # the trajectory run's page shows its mIoU (projected and refined) and per-class IoU
-            page.goto(f"{mlflow}/#/experiments/{exp_id}/runs/{child['info']['run_id']}")
-            page.get_by_text("refined_mIoU_cm6", exact=True).first.wait_for(timeout=60_000)
+            page.goto(
+                f"{mlflow}/#/experiments/{exp_id}/runs/{child['info']['run_id']}"
+                "?workflowType=machine_learning"
+            )
+            page.get_by_text("mIoU/refined/cm6", exact=True).first.wait_for(timeout=60_000)
             text = page.locator("body").inner_text()
-            assert re.search(r"refined_mIoU_cm6\s+" + re.escape(f"{miou:.4f}"[:-1]), text), text[
+            assert re.search(r"mIoU/refined/cm6\s+" + re.escape(f"{miou:.4f}"[:-1]), text), text[
                 :2000
             ]
             assert (
-                "projected_mIoU_cm6" in text
-                and "refined_IoU_cm6_water" in text
-                and "frames_done" in text
+                "mIoU/projected/cm6" in text
+                and "IoU/refined/cm6/water" in text
+                and "frames/done" in text
             )
             page.screenshot(path=str(shots / "mlflow-trajectory-run.png"), full_page=True)
             # the Prefect UI shows the flow run completed
