@@ -117,6 +117,26 @@ schemes:
       0: {name: water, color: "#2f6fd6"}
       1: {name: land, color: "#8a7a3a"}
       2: {name: sky, color: "#9fd9f5"}
+  cart:
+    description: >-
+      Caltech Aerial RGB-Thermal (CART) ground truth masks (Lee et al., ECCV 2024;
+      aerorobotics/caltech-aerial-rgbt-dataset README and color/class_color_mapping.csv): 12 ids,
+      0 unknown and 1 background ignored. A ground-truth scheme, not a land cover product: its
+      CM-6 mapping is under `ground_truth_mappings` below (written into campaign.yaml
+      `labels.mapping` by autoseg.importers.cart).
+    classes:
+      0: {name: unknown, color: "#ff2400"}
+      1: {name: background, color: "#000000"}
+      2: {name: bare_ground, color: "#f2d8c4"}
+      3: {name: rocky_terrain, color: "#594636"}
+      4: {name: developed_structures, color: "#a6a6a6"}
+      5: {name: road, color: "#52595a"}
+      6: {name: shrubs, color: "#9be600"}
+      7: {name: trees, color: "#008a35"}
+      8: {name: sky, color: "#00d8f5"}
+      9: {name: water, color: "#0d7ffc"}
+      10: {name: vehicles, color: "#fff900"}
+      11: {name: person, color: "#fe00aa"}
   crf7:
     description: the dense CRF's 7 common land cover classes
     classes:
@@ -294,3 +314,23 @@ mappings:
     building: built
   crf7->cm6: {water: water, trees: trees, low_vegetation: low_vegetation, shrub: low_vegetation,
               wetland: low_vegetation, built: built, bare: ground}
+
+# Ground-truth datasets -> CM-6. Kept apart from `mappings` (land cover products, which must
+# also map to crf7 and agree through it; a ground-truth scheme has a sky class crf7 lacks and is
+# never refined). Read by autoseg.importers, written into campaign.yaml `labels.mapping`.
+ground_truth_mappings:
+  # the paper's code (connorlee77/aerial-auto-segment, autoseg_eval/utils.py common_cartd_name2idx,
+  # CART ids minus 2): vehicles and person are don't-care; CM-5 / CM-3 follow through cm6
+  cart->cm6:
+    unknown: ignore
+    background: ignore
+    bare_ground: ground
+    rocky_terrain: ground
+    developed_structures: built
+    road: built
+    shrubs: low_vegetation
+    trees: trees
+    sky: sky
+    water: water
+    vehicles: ignore
+    person: ignore

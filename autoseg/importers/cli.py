@@ -112,6 +112,12 @@ def cart(
         float | None,
         typer.Option(help="orthometric height (m) of the NED origin, instead of --site"),
     ] = None,
+    rotate_180: Annotated[
+        bool | None,
+        typer.Option(
+            "--rotate-180/--no-rotate-180", help="frames stored turned by 180 deg (default: site's)"
+        ),
+    ] = None,
     split: Annotated[
         Path | None, typer.Option(help="a CART split file: import only the frames it lists")
     ] = None,
@@ -130,6 +136,7 @@ def cart(
             calibration,
             site=site,
             origin_alt_m=origin_alt,
+            rotate_180=rotate_180,
             split=split,
             name=name,
             sources=local_sources(landcover, elevation, landcover_scheme),
