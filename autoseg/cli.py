@@ -184,7 +184,11 @@ def _parse_options(items: list[str]) -> dict:
 def _print_result(result: dict, out: Path) -> None:
     out = out.resolve()
     f = result["frames"]
-    typer.echo(f"\nframes: {f['done']} labelled, {f['failed']} failed, {f['skipped']} skipped")
+    reused, total = f.get("reused", 0), f["done"] + f["failed"] + f["skipped"]
+    typer.echo(
+        f"\n{total} frames: {f['done'] - reused} labelled, {reused} reused, {f['failed']} failed, "
+        f"{f['skipped']} skipped"
+    )
     for tid, failures in result.get("failures", {}).items():
         for item in failures[:5]:
             typer.echo(f"  {tid}/{item['frame']}: {item['reason']}")
@@ -210,8 +214,9 @@ def _print_result(result: dict, out: Path) -> None:
             f"{ece:.3f}"
         )
     typer.echo(
-        f"\nlabels:   {out}/<trajectory>/labels/*.png (refined), projected/*.png (raw projection),"
-        " confidence/*.png (probability x 255 that the label is right)"
+        f"\nlabels:   {out}/<trajectory>/labels/*.png (refined; ids in labels/classes.json), "
+        "projected/*.png (raw projection), confidence/*.png (probability x 255 that the label is "
+        "right)"
     )
     typer.echo(
         f"overlays: {out}/<trajectory>/overlays/*.png   samples: {out}/<trajectory>/samples.png"

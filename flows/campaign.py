@@ -149,9 +149,12 @@ def campaign_flow(
     refiner = choice.name
     if refiner == "sam":  # SAM's masks are cached apart from the vote (see docs/sam.md)
         options.setdefault("cache_dir", str(runtime.cache_dir() / "sam-masks"))
+    runtime.Progress.stage("checking rasters")
     if not sources:  # overridden layers are checked by their providers
         check_local_rasters(camp)  # a missing raster fails here, once, not after retries
+    runtime.Progress.stage(f"loading the refiner ({refiner})")
     check_refiner(refiner, options)  # a refiner that cannot start fails once, before any frame
+    runtime.Progress.stage("preparing terrain")
     terrain_dir = prepare_terrain_task(campaign_dir, sources)
     settings = LabelSettings(
         refiner=refiner, class_set=class_set, refiner_options=options, ignore_below=ignore_below
@@ -202,6 +205,7 @@ def campaign_flow(
     status = "FAILED"
     try:
         for tid in ids:
+            runtime.Progress.stage(f"labelling {tid}")
             summaries.append(
                 trajectory_flow.with_options(task_runner=runner)(
                     campaign_dir,
@@ -277,5 +281,6 @@ def campaign_flow(
         key="autoseg-miou",
         description=f"autoseg mIoU for {camp.config.name}",
     )
+    runtime.Progress.stage("writing the report")
     result["report"] = report_task(str(out_dir), parent)  # OUT/report.html, MLflow, Prefect link
     return result

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from typing import Any
 
 KINDS = ("projected", "refined")
-FRAME_COUNTS = ("done", "failed", "skipped", "with_ground_truth")
+FRAME_COUNTS = ("done", "reused", "failed", "skipped", "with_ground_truth")
 
 
 def miou(kind: str, class_set: str, *, trajectory_avg: bool = False) -> str:

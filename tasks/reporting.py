@@ -36,6 +36,20 @@ def metric_names(summary: dict, kind: str, class_set: str, *, per_class: bool = 
     return metric_keys.summary_metrics(summary, kind, class_set, per_class=per_class)
 
 
+CLASSES_JSON = "classes.json"
+
+
+def write_classes_json(path: Path, scheme: classes.ClassScheme) -> Path:
+    """``[{"id", "name", "color"}, ...]`` of ``scheme`` (255: ignore) at ``path``."""
+    entries = [
+        {"id": int(cid), "name": name, "color": "#{:02x}{:02x}{:02x}".format(*rgb)}
+        for cid, name, rgb in zip(scheme.ids, scheme.names, scheme.colors, strict=True)
+    ]
+    entries.append({"id": 255, "name": "ignore", "color": "#000000"})
+    write_json(path, {"scheme": scheme.name, "classes": entries})
+    return path
+
+
 def accumulate(outcomes: list[FrameOutcome], num_classes: int) -> dict[str, ConfusionAccumulator]:
     """Projected and refined confusion matrices summed over outcomes with ground truth."""
     acc = {k: ConfusionAccumulator(num_classes) for k in ("projected", "refined")}
@@ -81,7 +95,8 @@ def report_trajectory_task(
         "trajectory": trajectory_id,
         "class_set": class_set,
         "frames": {
-            "done": len(done),
+            "done": len(done),  # labelled now or reused from an earlier run with the same settings
+            "reused": sum(o.status == "reused" for o in done),
             "failed": len(failed),
             "skipped": len(skipped),
             "with_ground_truth": acc["refined"].frames,
@@ -145,6 +160,8 @@ def report_trajectory_task(
         ]
         write_png_rgb(layout.samples(trajectory_id), np.concatenate(rows, axis=0))
     write_json(layout.trajectory_metrics(trajectory_id), summary)
+    if done:  # what the label PNGs' ids mean, beside them
+        write_classes_json(layout.labels(trajectory_id, "x").parent / CLASSES_JSON, scheme)
     return summary
 
 
@@ -162,8 +179,8 @@ def report_campaign_task(
         "class_set": class_set,
         "refiner": refiner,
         "frames": {
-            k: sum(t["frames"][k] for t in trajectories)
-            for k in ("done", "failed", "skipped", "with_ground_truth")
+            k: sum(t["frames"].get(k, 0) for t in trajectories)
+            for k in ("done", "reused", "failed", "skipped", "with_ground_truth")
         },
         "failures": {t["trajectory"]: t["failures"] for t in trajectories if t["failures"]},
     }

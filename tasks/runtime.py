@@ -60,6 +60,13 @@ class Progress:
         cls._bar = bar
 
     @classmethod
+    def stage(cls, text: str) -> None:
+        """Say what the run is doing while no frame advances (preparing terrain, loading...)."""
+        with cls._lock:
+            if cls._bar is not None:
+                cls._bar.set_postfix_str(text, refresh=True)
+
+    @classmethod
     def advance(cls, n: int = 1, status: str | None = None) -> None:
         """Count ``n`` finished frames."""
         with cls._lock:

@@ -186,3 +186,23 @@ def test_debug_shows_the_traceback(tmp_path):
     )
     assert res.returncode == 1, res.stderr
     assert "Traceback" in res.stderr and "UserInputError: unknown preset" in res.stderr
+
+
+def test_progress_bar_shows_the_stage():
+    import io
+
+    from tqdm import tqdm
+
+    from tasks.runtime import Progress
+
+    buf = io.StringIO()
+    bar = tqdm(total=4, file=buf, desc="c")
+    Progress.install(bar)
+    try:
+        Progress.stage("preparing terrain")
+        assert "preparing terrain" in buf.getvalue() and bar.n == 0
+        Progress.advance(1, "t01/f0001 done")
+        assert bar.n == 1
+    finally:
+        Progress.install(None)
+        bar.close()

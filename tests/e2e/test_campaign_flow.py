@@ -209,6 +209,35 @@ def test_cli_run_reports_and_survives_a_bad_frame(
     ) <= {0, 1, 2, 255}
 
 
+def test_cli_rerun_says_frames_were_reused_and_labels_carry_classes_json(
+    prefect_harness, tiny_campaign, tmp_path, monkeypatch
+):
+    from autoseg.cli import app
+
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    out = tmp_path / "out"
+    argv = ["run", str(tiny_campaign), "--out", str(out), "--refiner", "none", "--no-mlflow"]
+    first = CliRunner().invoke(app, argv)
+    assert first.exit_code == 0, first.output
+    assert "4 frames: 4 labelled, 0 reused, 0 failed, 0 skipped" in first.output
+    again = CliRunner().invoke(app, argv)
+    assert again.exit_code == 0, again.output
+    assert "4 frames: 0 labelled, 4 reused, 0 failed, 0 skipped" in again.output
+    assert json.loads((out / "metrics.json").read_text())["frames"]["reused"] == 4
+    [labels] = list(out.glob("*/labels"))
+    table = json.loads((labels / "classes.json").read_text())
+    cm6 = classes.scheme("cm6")
+    assert table["scheme"] == "cm6"
+    assert [(c["id"], c["name"]) for c in table["classes"]] == [
+        *zip(cm6.ids, cm6.names, strict=True),
+        (255, "ignore"),
+    ]
+    water = next(c for c in table["classes"] if c["name"] == "water")
+    assert water["color"] == "#{:02x}{:02x}{:02x}".format(*cm6.colors[cm6.names.index("water")])
+    used = set().union(*(np.unique(read_label_png(p)).tolist() for p in labels.glob("*.png")))
+    assert used <= {c["id"] for c in table["classes"]}
+
+
 def test_cli_default_refiner_is_auto_and_says_what_it_chose(tiny_campaign, tmp_path, monkeypatch):
     from autoseg.cli import app
 
