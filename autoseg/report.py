@@ -7,18 +7,23 @@ stands alone, e.g. in MLflow). It shows the campaign's mIoU (dataset and traject
 projected and refined), the per-trajectory table (frames, failures, mIoU, per-class IoU), the
 legend and confusion-matrix plots, each trajectory's mIoU-along-the-flight plot and sample strip
 (thermal | projected | refined | truth), the failures, and the configuration used (``run.json``).
-Everything it shows is read from the files the run wrote (see :mod:`autoseg.layout`).
+Everything it shows is read from the files the run wrote (see :mod:`autoseg.layout`); the page is
+rendered with Jinja2 from ``autoseg/templates/report.html`` (autoescaped: campaign names, reasons
+and configuration values cannot inject markup).
 """
 
 from __future__ import annotations
 
 import base64
-import html
 import json
 import math
 from datetime import UTC, datetime
+from functools import cache
 from pathlib import Path
 from typing import Any
+
+import jinja2
+from markupsafe import Markup
 
 from autoseg.layout import OutputLayout
 from autoseg.outputs import atomic_write
@@ -76,38 +81,46 @@ def _read_json(path: Path) -> dict:
         ) from exc
 
 
+def _missing(value: Any) -> bool:
+    return value is None or (isinstance(value, float) and not math.isfinite(value))
+
+
 def _fmt(value: Any, digits: int = 3) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+    """A value as the report shows it (``–`` when missing, floats to ``digits``)."""
+    if _missing(value):
         return "–"
     if isinstance(value, float):
         return f"{value:.{digits}f}"
-    return html.escape(str(value))
+    return str(value)
 
 
-def _cell(value: Any, numeric: bool = True) -> str:
-    raw = (
-        ""
-        if value is None or (isinstance(value, float) and not math.isfinite(value))
-        else str(value)
+def _raw(value: Any) -> str:
+    """A table cell's sort key (``data-v``): the value itself, empty when missing."""
+    return "" if _missing(value) else str(value)
+
+
+@cache
+def _environment() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("autoseg", "templates"),
+        autoescape=jinja2.select_autoescape(["html"]),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=False,
     )
-    cls = ' class="n"' if numeric else ""
-    return f'<td{cls} data-v="{html.escape(raw, quote=True)}">{_fmt(value)}</td>'
+    env.globals.update(fmt=_fmt, raw=_raw)
+    env.filters["tojson_pretty"] = lambda value: json.dumps(value, indent=2)
+    return env
 
 
-def _img(out: Path, path: Path, alt: str, embed: bool) -> str:
+def _figure(out: Path, path: Path, caption: str, embed: bool) -> dict | None:
+    """``{"src", "caption"}`` of an image the run wrote (None if it does not exist)."""
     if not path.exists():
-        return ""
+        return None
     if embed:
         src = "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
     else:
         src = path.relative_to(out).as_posix()
-    src, alt = html.escape(src, quote=True), html.escape(alt, quote=True)
-    return f'<img src="{src}" alt="{alt}" loading="lazy">'
-
-
-def _figure(out: Path, path: Path, caption: str, embed: bool) -> str:
-    img = _img(out, path, caption, embed)
-    return f"<figure>{img}<figcaption>{html.escape(caption)}</figcaption></figure>" if img else ""
+    return {"src": src, "caption": caption}
 
 
 def trajectory_rows(out: Path, metrics: dict) -> list[dict]:
@@ -161,34 +174,6 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
         [],
     )
 
-    parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        f"<title>autoseg report: {html.escape(name)}</title><style>{CSS}</style></head><body>",
-        f"<h1>autoseg report: {html.escape(name)}</h1>",
-        f'<p class="meta">refiner <b>{html.escape(str(refiner))}</b>'
-        f" · class set <b>{html.escape(str(class_set))}</b>"
-        f" · campaign <code>{html.escape(str(run.get('campaign', '?')))}</code>"
-        f" · outputs <code>{html.escape(str(out))}</code>"
-        f" · report written {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}</p>",
-    ]
-    choice = run.get("refiner_choice") or metrics.get("refiner_choice")
-    if choice:
-        parts.append(
-            f'<p class="meta">refiner asked for: <b>{html.escape(str(choice.get("requested")))}'
-            f"</b>; chosen: <b>{html.escape(str(choice.get('name')))}</b> "
-            f"({html.escape(str(choice.get('reason')))})</p>"
-        )
-    if metrics.get("mlflow"):
-        link = str(metrics["mlflow"])
-        body = (
-            f'<a href="{html.escape(link, quote=True)}">{html.escape(link)}</a>'
-            if link.startswith("http")
-            else f"<code>{html.escape(link)}</code>"
-        )
-        parts.append(f'<p class="meta">MLflow run: {body}</p>')
-
     frames = metrics.get("frames", {})
     cards = [
         ("frames labelled", frames.get("done")),
@@ -206,53 +191,14 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
             ("kept-pixel accuracy at 80 % coverage", conf["accuracy_at_coverage"].get("0.80"))
         )
         cards.append(("confidence calibration error (ECE)", conf["reliability"].get("ece")))
-    parts.append(
-        '<div class="cards" id="summary">'
-        + "".join(
-            f'<div class="card"><b>{_fmt(v)}</b>{html.escape(label)}</div>' for label, v in cards
-        )
-        + "</div>"
-    )
 
-    # -- the sortable table ----------------------------------------------------------------
-    heads = ["trajectory", "frames", "failed", "skipped", "projected mIoU", "refined mIoU"]
-    heads += [f"IoU {c}" for c in class_names]
-    parts += [
-        "<h2>Per-trajectory mIoU</h2>",
-        f'<p class="meta">{html.escape(str(class_set))} classes; '
-        "per-class IoU of the refined labels. "
-        "Click a column to sort.</p>",
-        '<table class="sortable" id="trajectories"><thead><tr>'
-        + "".join(f"<th>{html.escape(h)}</th>" for h in heads)
-        + "</tr></thead><tbody>",
-    ]
-    for r in rows:
-        f = r.get("frames") or {}
-        proj, ref = r.get("projected") or {}, r.get("refined") or {}
-        iou = ref.get("iou") or proj.get("iou") or {}
-        bad = ' class="bad"' if f.get("failed") else ""
-        parts.append(
-            f"<tr{bad}>"
-            + _cell(r["trajectory"], numeric=False)
-            + _cell(f.get("done"))
-            + _cell(f.get("failed"))
-            + _cell(f.get("skipped"))
-            + _cell(proj.get("miou"))
-            + _cell(ref.get("miou"))
-            + "".join(_cell(iou.get(c)) for c in class_names)
-            + "</tr>"
-        )
-    parts.append("</tbody></table>")
-
-    # -- plots -----------------------------------------------------------------------------
-    parts.append('<h2>Campaign plots</h2><div class="plots">')
-    parts.append(_figure(out, layout.legend, f"legend ({class_set})", embed))
+    campaign_figures = [_figure(out, layout.legend, f"legend ({class_set})", embed)]
     for kind in ("projected", "refined"):
-        parts.append(
+        campaign_figures.append(
             _figure(out, layout.confusion_plot(kind), f"confusion matrix, {kind} labels", embed)
         )
     if isinstance(conf, dict):
-        parts.append(
+        campaign_figures.append(
             _figure(
                 out,
                 layout.coverage_plot,
@@ -260,7 +206,7 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
                 embed,
             )
         )
-        parts.append(
+        campaign_figures.append(
             _figure(
                 out,
                 layout.reliability_plot,
@@ -268,60 +214,69 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
                 embed,
             )
         )
-    parts.append("</div>")
+
+    table = []
     for r in rows:
         tid = r["trajectory"]
-        parts.append(
-            f'<h2 id="t-{html.escape(tid, quote=True)}">Trajectory {html.escape(tid)}</h2>'
+        proj, ref = r.get("projected") or {}, r.get("refined") or {}
+        table.append(
+            {
+                "trajectory": tid,
+                "frames": {
+                    k: (r.get("frames") or {}).get(k) for k in ("done", "failed", "skipped")
+                },
+                "projected": {"miou": proj.get("miou")},
+                "refined": {"miou": ref.get("miou")},
+                "iou": ref.get("iou") or proj.get("iou") or {},
+                "failures": r.get("failures") or [],
+                "per_frame_figure": _figure(
+                    out,
+                    layout.per_frame_plot(tid),
+                    f"{tid}: mIoU per frame along the trajectory",
+                    embed,
+                ),
+                "samples_figure": _figure(
+                    out,
+                    layout.samples(tid),
+                    f"{tid}: sample frames: thermal | projected | refined | ground truth",
+                    embed,
+                ),
+            }
         )
-        parts.append(
-            '<div class="plots">'
-            + _figure(
-                out,
-                layout.per_frame_plot(tid),
-                f"{tid}: mIoU per frame along the trajectory",
-                embed,
-            )
-            + _figure(
-                out,
-                layout.samples(tid),
-                f"{tid}: sample frames: thermal | projected | refined | ground truth",
-                embed,
-            )
-            + "</div>"
-        )
-        failures = r.get("failures") or []
-        if failures:
-            parts.append(
-                f"<details><summary>{len(failures)} failed or skipped frame(s)</summary><ul>"
-                + "".join(
-                    f"<li><code>{html.escape(str(x.get('frame')))}</code>: "
-                    f"{html.escape(str(x.get('reason')))}</li>"
-                    for x in failures
-                )
-                + "</ul></details>"
-            )
-
-    # -- configuration ---------------------------------------------------------------------
-    settings = run.get("settings") or {"refiner": refiner, "class_set": class_set}
-    parts += [
-        "<h2>Configuration used</h2>",
-        f'<pre id="settings">{html.escape(json.dumps(settings, indent=2))}</pre>',
-    ]
-    if config:
-        parts.append(
-            "<details open><summary>campaign.yaml (resolved)</summary>"
-            f'<pre id="config">{html.escape(json.dumps(config, indent=2))}</pre></details>'
-        )
+    choice = run.get("refiner_choice") or metrics.get("refiner_choice")
     extra = {
         k: run[k]
         for k in ("fingerprint", "terrain", "mlflow_run_id", "mlflow_tracking_uri")
         if run.get(k)
     }
-    if extra:
-        parts.append(f"<pre>{html.escape(json.dumps(extra, indent=2))}</pre>")
-    parts.append(f"<script>{JS}</script></body></html>")
-    return "\n".join(p for p in parts if p)
+    heads = ["trajectory", "frames", "failed", "skipped", "projected mIoU", "refined mIoU"]
+    heads += [f"IoU {c}" for c in class_names]
+    return (
+        _environment()
+        .get_template("report.html")
+        .render(
+            css=Markup(CSS),  # trusted constants of this module, not escaped
+            js=Markup(JS),
+            name=name,
+            refiner=str(refiner),
+            class_set=str(class_set),
+            campaign=str(run.get("campaign", "?")),
+            out=str(out),
+            written=datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+            choice={k: str(choice.get(k)) for k in ("requested", "name", "reason")}
+            if choice
+            else None,
+            mlflow=str(metrics["mlflow"]) if metrics.get("mlflow") else None,
+            cards=cards,
+            heads=heads,
+            class_names=class_names,
+            rows=table,
+            campaign_figures=[f for f in campaign_figures if f],
+            settings=run.get("settings") or {"refiner": refiner, "class_set": class_set},
+            config=config,
+            extra=extra,
+        )
+    )
 
 
 def write_report(out: str | Path, *, embed: bool = False, path: str | Path | None = None) -> Path:
