@@ -52,6 +52,8 @@ class RetryOptions(_Options):
 class _Cached(_Options):
     cache: bool = True
     cache_dir: str | None = None
+    #: ``[start, end]``: always the search's date filter when given; without it each
+    #: collection's date rule decides (docs/acquisition.md, "Dates")
     dates: tuple[date, date] | None = None
     retries: RetryOptions = RetryOptions()
 
