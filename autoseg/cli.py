@@ -130,9 +130,11 @@ def run(
     from autoseg.config import CampaignError
     from autoseg.errors import AutosegError
     from autoseg.refine.registry import resolve_refiner
+    from autoseg.safety import check_output_location, input_paths
 
     try:
         camp = load_campaign(campaign, trajectory)
+        check_output_location(out, input_paths(camp.root, camp.config))  # never into an input
         choice = resolve_refiner(refiner.value, refiner_options)
     except (CampaignError, ValueError, RuntimeError) as exc:
         _user_error(exc)

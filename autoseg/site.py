@@ -30,6 +30,7 @@ from autoseg.config import CampaignError, SourceConfig
 from autoseg.crf.dense import CRF_SCHEME, CRFParams, load_preset
 from autoseg.crf.tiles import RasterInputs, refine_cache_key, refine_raster_cached
 from autoseg.geo.utm import MapFrame, utm_crs_for
+from autoseg.safety import redact
 from autoseg.sources.base import GeoRaster, GridSpec, LayerKind, LayerRequest, RasterSource
 from autoseg.sources.local import LocalSource
 
@@ -552,7 +553,7 @@ def prepare_terrain(campaign: Campaign, cache_dir, *, site: SiteFrame | None = N
         meta["base_landcover_scheme"] = base_scheme
         meta["detail"] = detail_meta
     tmp = folder / "terrain.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=2))
+    tmp.write_text(json.dumps(redact(meta), indent=2))  # no signed URLs in the record
     tmp.replace(folder / "terrain.json")
     return folder
 

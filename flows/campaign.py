@@ -15,20 +15,21 @@ from __future__ import annotations
 import json
 from dataclasses import asdict
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
 from prefect.task_runners import ThreadPoolTaskRunner
 from pydantic import Field
 
-from autoseg.campaign import campaign_root, manifest_hash
-from autoseg.config import with_source_overrides
+from autoseg.campaign import Campaign, campaign_root, manifest_hash
+from autoseg.config import CampaignConfig, with_source_overrides
 from autoseg.layout import OutputLayout
 from autoseg.outputs import write_json
 from autoseg.pipeline import LabelSettings
 from autoseg.preflight import check_local_rasters, check_refiner
 from autoseg.refine.registry import refiner_choices, resolve_refiner
+from autoseg.safety import OutputLock, check_output_location, input_paths, redact
 from flows.trajectory import trajectory_flow
 from tasks import metric_keys, runtime, tracking
 from tasks.report import report_task
@@ -135,9 +136,48 @@ def campaign_flow(
     logger = get_run_logger()
     campaign_dir = str(campaign_root(campaign))
     out_dir = Path(out).resolve()
-    out_dir.mkdir(parents=True, exist_ok=True)
     camp = runtime.campaign(campaign_dir, trajectories)
     config = with_source_overrides(camp.config, sources)  # validated before any work
+    check_output_location(out_dir, input_paths(camp.root, config))  # never into an input
+    with OutputLock(out_dir, purpose=f"label-campaign {campaign_dir}"):  # one run per folder
+        return _label_campaign(
+            logger=logger,
+            campaign_dir=campaign_dir,
+            out_dir=out_dir,
+            camp=camp,
+            config=config,
+            refiner=refiner,
+            class_set=class_set,
+            batch_size=batch_size,
+            workers=workers,
+            experiment=experiment,
+            track=track,
+            refiner_options=refiner_options,
+            sources=sources,
+            dask_address=dask_address,
+            ignore_below=ignore_below,
+        )
+
+
+def _label_campaign(
+    *,
+    logger: Any,
+    campaign_dir: str,
+    out_dir: Path,
+    camp: Campaign,
+    config: CampaignConfig,
+    refiner: str,
+    class_set: str,
+    batch_size: int,
+    workers: int,
+    experiment: str | None,
+    track: bool,
+    refiner_options: dict | None,
+    sources: dict | None,
+    dask_address: str | None,
+    ignore_below: float | None,
+) -> dict:
+    """The body of :func:`campaign_flow`, run while it holds the output folder's lock."""
     ids = [t.id for t in camp.trajectories]
     logger.info(
         "campaign %s: %d trajectories, %d frames", camp.config.name, len(ids), camp.frame_count
@@ -185,7 +225,7 @@ def campaign_flow(
         parent = tracking.start_run(
             experiment,
             f"{refiner} {class_set} | {camp.config.name}",  # what differs first
-            params=params,
+            params=redact(params),  # no URL userinfo or query (SAS tokens) in MLflow
             tags=tracking.review_tags(
                 "campaign",
                 campaign=camp.config.name,
@@ -251,8 +291,8 @@ def campaign_flow(
         "vertical_datum": camp.vertical_datum(),  # the geoid grid (or constant N) used
         "terrain_info": json.loads((Path(terrain_dir) / "terrain.json").read_text()),
     }
-    write_json(layout.run_record, run_record)
-    write_json(layout.metrics, result)
+    write_json(layout.run_record, redact(run_record))  # URLs lose userinfo and query strings
+    write_json(layout.metrics, redact(result))
     if parent:
         metrics = metric_keys.frame_metrics(result["frames"])
         for kind in ("projected", "refined"):
