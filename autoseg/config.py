@@ -6,12 +6,22 @@ quaternion and datum named here.
 
 from __future__ import annotations
 
+import difflib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
 
 from autoseg import classes
 from autoseg.errors import AutosegError
@@ -23,8 +33,37 @@ class CampaignError(AutosegError, ValueError):
     """A campaign cannot be used as it is; the message says where and how to fix it."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+def _allows_bool(annotation: Any) -> bool:
+    if annotation is bool or annotation is Any:
+        return True
+    return any(_allows_bool(a) for a in get_args(annotation))
+
+
+def _has_bool(value: Any) -> bool:
+    if isinstance(value, bool):
+        return True
+    return isinstance(value, list | tuple) and any(_has_bool(v) for v in value)
+
+
+class _Checked(BaseModel):
+    """Numbers are finite (``.inf``/``.nan`` refused) and never booleans (``width: true``)."""
+
+    model_config = ConfigDict(frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_numbers(cls, value: Any, info: ValidationInfo) -> Any:
+        field = cls.model_fields.get(info.field_name or "")
+        if field is not None and _has_bool(value) and not _allows_bool(field.annotation):
+            raise ValueError(
+                f"{value!r} is a boolean (YAML reads true/false/yes/no/on/off as booleans); "
+                "give a number"
+            )
+        return value
+
+
+class _Strict(_Checked):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class MountConfig(_Strict):
@@ -103,10 +142,13 @@ class PosesConfig(_Strict):
         return self
 
 
-class SourceConfig(BaseModel):
-    """One raster layer: a provider plus that provider's own options (validated by it)."""
+class SourceConfig(_Checked):
+    """One raster layer: a provider plus that provider's own options (validated by it).
 
-    model_config = ConfigDict(extra="allow", frozen=True)
+    Keys the provider does not take are errors here, at validation, with the closest known key.
+    """
+
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
 
     provider: str = "local"
     path: str | None = None
@@ -119,6 +161,30 @@ class SourceConfig(BaseModel):
         data = self.model_dump(exclude_none=True)
         data.pop("provider")
         return data
+
+    @model_validator(mode="after")
+    def _known_keys(self) -> SourceConfig:
+        from autoseg.sources.registry import OPTION_MODELS
+
+        model = OPTION_MODELS.get(self.provider)
+        if model is None:
+            return self  # an unknown provider is reported where the layer is opened
+        known = set(model.model_fields) | set(SourceConfig.model_fields)
+        for key in self.model_extra or {}:
+            if key not in known:
+                close = difflib.get_close_matches(key, sorted(known), n=1)
+                hint = f"did you mean `{close[0]}`? " if close else ""
+                raise PydanticCustomError(
+                    "unknown_source_key",
+                    "unknown key `{key}` for provider {provider}; {hint}it takes {known}",
+                    {
+                        "key": key,
+                        "provider": repr(self.provider),
+                        "hint": hint,
+                        "known": sorted(known),
+                    },
+                )
+        return self
 
     @model_validator(mode="after")
     def _local_needs_path(self) -> SourceConfig:
@@ -301,32 +367,79 @@ class CampaignConfig(_Strict):
     synth: dict[str, Any] | None = Field(default=None, description="generator provenance")
 
 
+#: Largest ``campaign.yaml`` read (bytes): real ones are a few kB; a 52 MB file took 87 s.
+MAX_CONFIG_BYTES = 1_000_000
+#: Most YAML nodes after expanding aliases (a 1.7 kB alias bomb expands to ~10^8).
+MAX_CONFIG_NODES = 100_000
+
+
 class _LineLoader(yaml.SafeLoader):
     """A YAML loader that remembers the line of every mapping key."""
 
 
-def _yaml_with_lines(text: str) -> tuple[Any, dict[tuple, int]]:
-    lines: dict[tuple, int] = {}
-    root = yaml.compose(text, Loader=_LineLoader)
-
-    def walk(node: yaml.Node, path: tuple) -> None:
+def _expanded_size(root: yaml.Node) -> int:
+    """Nodes of the document with every alias expanded, counted without expanding (memoised)."""
+    sizes: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, ready = stack.pop()
+        if id(node) in sizes:
+            continue
+        children: list[yaml.Node] = []
         if isinstance(node, yaml.MappingNode):
-            for key, value in node.value:
-                k = key.value
-                try:
-                    k = int(k)
-                except (TypeError, ValueError):
-                    pass
-                lines[path + (k,)] = key.start_mark.line + 1
-                walk(value, path + (k,))
+            children = [n for pair in node.value for n in pair]
         elif isinstance(node, yaml.SequenceNode):
-            for i, item in enumerate(node.value):
-                lines[path + (i,)] = item.start_mark.line + 1
-                walk(item, path + (i,))
+            children = list(node.value)
+        if ready:
+            sizes[id(node)] = 1 + sum(sizes.get(id(c), 0) for c in children)
+        else:
+            stack.append((node, True))
+            stack.extend((c, False) for c in children if id(c) not in sizes)
+    return sizes[id(root)]
 
-    if root is not None:
+
+def _yaml_with_lines(text: str, source: str = CONFIG_NAME) -> tuple[Any, dict[tuple, int]]:
+    lines: dict[tuple, int] = {}
+    loader = _LineLoader(text)
+    try:
+        root = loader.get_single_node()
+        if root is None:
+            return None, lines
+        size = _expanded_size(root)
+        if size > MAX_CONFIG_NODES:
+            raise CampaignError(
+                f"{source}: the YAML expands to {size:,} nodes (more than {MAX_CONFIG_NODES:,}): "
+                "aliases (*name) nest too deeply; write the values out instead of aliasing them"
+            )
+
+        def walk(node: yaml.Node, path: tuple) -> None:
+            if isinstance(node, yaml.MappingNode):
+                first: dict[Any, int] = {}
+                for key, value in node.value:
+                    k = key.value
+                    try:
+                        k = int(k)
+                    except (TypeError, ValueError):
+                        pass
+                    line = key.start_mark.line + 1
+                    if k != "<<" and k in first and key.tag != "tag:yaml.org,2002:merge":
+                        where = ".".join(str(p) for p in (*path, k))
+                        raise CampaignError(
+                            f"{source}:{line}: key `{where}` is given twice (lines {first[k]} "
+                            f"and {line}); keep one"
+                        )
+                    first.setdefault(k, line)
+                    lines[path + (k,)] = line
+                    walk(value, path + (k,))
+            elif isinstance(node, yaml.SequenceNode):
+                for i, item in enumerate(node.value):
+                    lines[path + (i,)] = item.start_mark.line + 1
+                    walk(item, path + (i,))
+
         walk(root, ())
-    return yaml.safe_load(text), lines
+        return loader.construct_document(root), lines
+    finally:
+        loader.dispose()
 
 
 def _line_for(loc: tuple, lines: dict[tuple, int]) -> int | None:
@@ -340,8 +453,13 @@ def _line_for(loc: tuple, lines: dict[tuple, int]) -> int | None:
 
 def parse_config(text: str, source: str = CONFIG_NAME) -> CampaignConfig:
     """Validate campaign YAML text; raise :class:`CampaignError` listing every problem."""
+    if len(text) > MAX_CONFIG_BYTES:
+        raise CampaignError(
+            f"{source}: {len(text):,} characters, more than the {MAX_CONFIG_BYTES:,} a campaign "
+            "configuration may have; is this the right file?"
+        )
     try:
-        data, lines = _yaml_with_lines(text)
+        data, lines = _yaml_with_lines(text, source)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{source}:{mark.line + 1}" if mark else source
@@ -356,6 +474,8 @@ def parse_config(text: str, source: str = CONFIG_NAME) -> CampaignConfig:
         problems = []
         for err in exc.errors():
             loc = tuple(err["loc"])
+            if err["type"] == "unknown_source_key":  # point at the misspelt key itself
+                loc = (*loc, err["ctx"]["key"])
             line = _line_for(loc, lines)
             key = ".".join(str(p) for p in loc) or "(top level)"
             where = f"{source}:{line}" if line else source
@@ -378,7 +498,22 @@ def load_config(path: str | Path) -> CampaignConfig:
             f"{path} does not exist; a campaign folder holds campaign.yaml and trajectories/ "
             "(see docs/campaign-format.md, or generate one with `autoseg synth`)"
         )
-    return parse_config(path.read_text(), source=str(path))
+    size = path.stat().st_size
+    if size > MAX_CONFIG_BYTES:
+        raise CampaignError(
+            f"{path}: {size:,} bytes, more than the {MAX_CONFIG_BYTES:,} a campaign configuration "
+            "may have; is this the right file?"
+        )
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise CampaignError(
+            f"{path}:{line}: not UTF-8 text (byte {raw[exc.start]:#04x} at offset {exc.start}); "
+            "save the file as UTF-8"
+        ) from None
+    return parse_config(text, source=str(path))
 
 
 def with_source_overrides(
