@@ -5,7 +5,10 @@ ready, valid, new or changed campaign it creates a flow run of the campaign depl
 the Prefect API (``run_deployment(..., timeout=0)``: it returns as soon as the run is scheduled;
 a worker runs it). The run carries an idempotency key made of the folder name and the manifest
 hash, so even two overlapping scans cannot start a campaign version twice. Invalid campaigns are
-listed in a markdown artifact with their errors and are not validated again until they change.
+listed in a markdown artifact with their errors and are not validated again until they change;
+the scan that finds one ends **Failed** (its message names the campaigns), so it shows in the
+runs list and can trigger a notification (a Prefect automation on failed ``campaign-inbox``
+runs), instead of a Completed run with a note.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from typing import Literal
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
 from prefect.deployments import run_deployment
+from prefect.states import Completed, Failed, State
 
 from autoseg import inbox as lib
 from autoseg.campaign import load_campaign
@@ -70,7 +74,7 @@ def inbox_flow(
     deployment: str = CAMPAIGN_DEPLOYMENT,
     state_dir: str | None = None,
     max_attempts: int = 3,
-) -> dict:
+) -> State:
     """Scan an inbox folder and start a campaign flow run for each new or changed campaign.
 
     Args:
@@ -83,8 +87,10 @@ def inbox_flow(
         max_attempts: failed submissions of one campaign version before giving up on it.
 
     Returns:
-        ``{"submitted": {campaign: flow run id}, "waiting": [...], "invalid": {campaign: error},
-        "known": [...], "gave_up": [...]}``
+        A Completed state, or Failed when this scan found a newly invalid campaign; its result
+        is ``{"submitted": {campaign: flow run id}, "waiting": [...], "invalid": {campaign:
+        error}, "known": [...], "gave_up": [...]}`` either way (valid campaigns are submitted
+        before the scan fails).
     """
     logger = get_run_logger()
     inbox_dir = Path(inbox).resolve()
@@ -110,7 +116,7 @@ def inbox_flow(
                 as_subflow=False,
                 idempotency_key=lib.idempotency_key(d),
                 tags=["inbox"],
-                flow_run_name=f"{d.name}-{d.key[:8]}",
+                flow_run_name=f"{d.name} | {refiner} | {class_set} | {d.key[:8]}",
             )
         except Exception as exc:  # the API refused: retried on the next scans, a few times
             lib.record_submit_failure(ledger, d, f"{type(exc).__name__}: {exc}", max_attempts)
@@ -133,7 +139,7 @@ def inbox_flow(
         description="autoseg inbox scan",
     )
     by = lambda a: [d for d in decisions if d.action == a]  # noqa: E731
-    return {
+    result = {
         "submitted": runs,
         "waiting": [d.name for d in by("waiting")],
         "invalid": {d.name: d.reason for d in by("invalid") + by("known-invalid")},
@@ -141,3 +147,11 @@ def inbox_flow(
         "gave_up": [d.name for d in by("gave-up")],
         "failed_submit": [d.name for d in by("submit") if d.name not in runs],
     }
+    new_invalid = [d.name for d in by("invalid")]
+    if new_invalid:
+        return Failed(
+            message=f"invalid campaign(s) in the inbox: {', '.join(new_invalid)} (the "
+            "'autoseg-inbox' artifact has each error and its fix)",
+            data=result,
+        )
+    return Completed(message=f"{len(runs)} campaign run(s) started", data=result)

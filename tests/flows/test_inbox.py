@@ -44,8 +44,12 @@ def test_inbox_scans(api, tmp_path):
     bad = POSES.replace("10.0,37.001,-84.0,100.0,1,0,0,0", "10.0,37.001,-84.0,100.0,0.9,0.1,0,0")
     write_campaign(inbox / "charlie", poses=bad)  # invalid (quaternion not unit)
 
+    states = []
+
     def scan():
-        return inbox_flow(str(inbox), str(out), refiner="none", class_set="cm5")
+        state = inbox_flow(str(inbox), str(out), refiner="none", class_set="cm5", return_state=True)
+        states.append(state)
+        return state.result(raise_on_failure=False)
 
     first = scan()
     assert first["submitted"] == {} and sorted(first["waiting"]) == ["alpha", "bravo", "charlie"]
@@ -54,6 +58,9 @@ def test_inbox_scans(api, tmp_path):
     assert (
         "charlie" in second["invalid"] and "poses.csv:3: quaternion" in second["invalid"]["charlie"]
     )
+    # the scan that found the invalid campaign failed, visibly; the others completed
+    assert [s.type.value for s in states] == ["COMPLETED", "FAILED"]
+    assert "invalid campaign(s) in the inbox: charlie" in states[1].message
 
     # the half-copied campaign completes; alpha is copied in a second time (same content)
     write_campaign(inbox / "bravo", frames=4)
@@ -66,6 +73,7 @@ def test_inbox_scans(api, tmp_path):
     assert list(fourth["invalid"]) == ["charlie"]
     fifth = scan()
     assert fifth["submitted"] == {} and sorted(fifth["known"]) == ["alpha", "bravo"]
+    assert [s.is_completed() for s in states[2:]] == [True, True, True]  # reported once
 
     runs = campaign_runs(api)
     assert sorted(r.parameters["campaign"].rsplit("/", 1)[-1] for r in runs) == ["alpha", "bravo"]
