@@ -143,3 +143,41 @@ def cart(
         )
 
     _run(build, out)
+
+
+@app.command()
+def dji(
+    folder: Annotated[Path, typer.Argument(help="folder of DJI thermal R-JPEGs (one camera)")],
+    out: Out,
+    camera: Annotated[
+        Path | None,
+        typer.Option(help="YAML `camera:` block (calibration) instead of the nominal sensor"),
+    ] = None,
+    altitude: Annotated[
+        str | None,
+        typer.Option(help="datum of AbsoluteAltitude: orthometric | ellipsoid (default: read)"),
+    ] = None,
+    name: Annotated[str | None, typer.Option(help="campaign name")] = None,
+    landcover: Landcover = None,
+    landcover_scheme: LandcoverScheme = "dynamic-world",
+    elevation: Elevation = None,
+) -> None:
+    """DJI thermal R-JPEG folder (H20T, H20N, M30T, M3T, XT2...) -> campaign."""
+    import tempfile
+
+    from autoseg.importers import local_sources
+    from autoseg.importers.dji import import_dji
+
+    with tempfile.TemporaryDirectory(prefix="autoseg-dji-") as work:
+
+        def build():  # noqa: ANN202
+            return import_dji(
+                folder,
+                work,
+                camera=_camera_block(camera) if camera else None,
+                altitude=altitude,
+                name=name,
+                sources=local_sources(landcover, elevation, landcover_scheme),
+            )
+
+        _run(build, out)

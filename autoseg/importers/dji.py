@@ -1,0 +1,282 @@
+"""DJI thermal R-JPEG folder -> campaign (conventions: docs/importers.md#dji-thermal-r-jpeg).
+
+Read without exiftool: the JPEG's segments are walked in Python.
+
+* Frame: the APP3 segments concatenated are DJI's raw ``ThermalData`` (16-bit little-endian, one
+  value per pixel) when their length is ``2 * width * height``: written as a 16-bit PNG. Without
+  it (XT2 and older files) the 8-bit JPEG image itself, as one channel; ``import.json`` says which.
+* Pose: XMP ``drone-dji:GpsLatitude``, ``GpsLongitude``, ``AbsoluteAltitude`` and
+  ``GimbalYawDegree``, ``GimbalPitchDegree``, ``GimbalRollDegree``: the gimbal angles are the
+  camera's own attitude in NED (yaw from true north, pitch from the horizon, -90 = nadir). The
+  campaign's body is the camera's FRD frame (x optical axis, y image right, z image down):
+  ``q_ned_body = Rz(yaw) Ry(pitch) Rx(roll)`` and the mount is the fixed permutation
+  ``q_frd_cv`` (OpenCV camera -> camera FRD), translation zero; no fixed body mount applies.
+* Altitude datum: ``AltitudeType`` ``RtkAlt`` -> ``ellipsoid`` (RTK heights are WGS84
+  ellipsoidal), otherwise (``GpsFusionAlt``, absent) -> ``orthometric`` (GNSS/barometer fused
+  height above mean sea level); override with ``altitude``.
+* Time: EXIF ``DateTimeOriginal`` (+ ``SubSecTimeOriginal``), seconds from the first image; one
+  pose per image, each frame at its own pose (a folder of one image gets its pose twice, 1 ms
+  apart, as the pose log needs two samples).
+* Intrinsics: EXIF ``FocalLength`` / the sensor's pixel pitch (:data:`PIXEL_PITCH_UM`), the
+  principal point at the centre, no distortion (nominal); or a ``camera`` block (calibration).
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from autoseg.geo.rotations import quat_from_euler_zyx
+from autoseg.importers._campaign import (
+    ImportedCampaign,
+    ImportedFrame,
+    ImportedTrajectory,
+    ImportInputError,
+    default_sources,
+)
+from autoseg.importers.cart import Q_FRD_CV
+
+#: Thermal sensor pixel pitch (micrometres) by EXIF model (DJI's published specifications:
+#: uncooled VOx microbolometers, 12 um for the H20 / M30 / M3 / M2EA / H30 / M4 series, 17 um for
+#: the FLIR-based XT2).
+PIXEL_PITCH_UM = {
+    "ZH20T": 12.0,
+    "ZH20N": 12.0,
+    "H30T": 12.0,
+    "M30T": 12.0,
+    "M3T": 12.0,
+    "M3TD": 12.0,
+    "M4T": 12.0,
+    "MAVIC2-ENTERPRISE-ADVANCED": 12.0,
+    "XT2": 17.0,
+    "FLIR": 17.0,  # the XT2 reports Make/Model FLIR
+}
+
+REQUIRED = (
+    "GpsLatitude",
+    "GpsLongitude",
+    "AbsoluteAltitude",
+    "GimbalYawDegree",
+    "GimbalPitchDegree",
+    "GimbalRollDegree",
+)
+SUFFIXES = (".jpg", ".jpeg")
+
+
+def _segments(data: bytes, path: Path) -> dict[int, list[bytes]]:
+    if data[:2] != b"\xff\xd8":
+        raise ImportInputError(f"{path}: not a JPEG file")
+    out: dict[int, list[bytes]] = {}
+    pos = 2
+    while pos + 4 <= len(data) and data[pos] == 0xFF:
+        marker = data[pos + 1]
+        if marker == 0xDA:  # start of scan: no more metadata segments
+            break
+        (length,) = struct.unpack(">H", data[pos + 2 : pos + 4])
+        out.setdefault(marker, []).append(data[pos + 4 : pos + 2 + length])
+        pos += 2 + length
+    return out
+
+
+def read_xmp(data: bytes) -> dict[str, str]:
+    """``drone-dji:*`` and ``tiff:*`` XMP values (attribute or element form), names unprefixed."""
+    start, end = data.find(b"<x:xmpmeta"), data.find(b"</x:xmpmeta>")
+    if start < 0 or end < 0:
+        return {}
+    xmp = data[start:end].decode("utf-8", "replace")
+    pairs = re.findall(r"(?:drone-dji|tiff):(\w+)\s*=\s*\"([^\"]*)\"", xmp)
+    pairs += re.findall(r"<(?:drone-dji|tiff):(\w+)>([^<]*)</", xmp)
+    return {k: v.strip() for k, v in pairs}
+
+
+def _exif(path: Path) -> dict[str, Any]:
+    from PIL import Image
+
+    with Image.open(path) as im:
+        exif = im.getexif()
+        sub = exif.get_ifd(0x8769)
+        return {
+            "model": str(exif.get(272, "")).strip("\x00 "),
+            "focal_mm": float(sub[37386]) if 37386 in sub else None,
+            "datetime": sub.get(36867) or exif.get(306),
+            "subsec": sub.get(37521),
+            "size": im.size,
+        }
+
+
+def _capture_time(exif: dict[str, Any], path: Path) -> float | None:
+    stamp = exif["datetime"]
+    if not stamp:
+        return None
+    try:
+        t = datetime.strptime(str(stamp).strip("\x00 "), "%Y:%m:%d %H:%M:%S").timestamp()
+    except ValueError:
+        raise ImportInputError(f"{path}: EXIF DateTimeOriginal {stamp!r} is not a date") from None
+    sub = str(exif["subsec"] or "").strip("\x00 ")
+    return t + (float(f"0.{sub}") if sub.isdigit() else 0.0)
+
+
+def read_image(path: Path) -> dict[str, Any]:
+    """Pose metadata, the frame (uint16 raw or uint8) and the camera facts of one R-JPEG."""
+    data = path.read_bytes()
+    segs = _segments(data, path)
+    xmp = read_xmp(b"".join(segs.get(0xE1, [])))
+    if not xmp:
+        raise ImportInputError(
+            f"{path}: no DJI XMP metadata (drone-dji:GpsLatitude, AbsoluteAltitude, Gimbal*Degree);"
+            " use the camera's original files (editing tools often drop XMP)"
+        )
+    missing = [k for k in REQUIRED if k not in xmp or xmp[k] == ""]
+    if missing:
+        raise ImportInputError(f"{path}: XMP lacks {missing}; this image cannot be placed")
+    exif = _exif(path)
+    w, h = exif["size"]
+    raw = b"".join(segs.get(0xE3, []))
+    if len(raw) == 2 * w * h:
+        frame = np.frombuffer(raw, dtype="<u2").reshape(h, w).copy()
+        source = "ThermalData (16-bit raw, APP3)"
+    else:
+        frame = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+        if frame is None:
+            raise ImportInputError(f"{path}: the JPEG image cannot be decoded")
+        source = "JPEG image (8-bit; no 16-bit ThermalData in the file)"
+    values = {k: float(xmp[k]) for k in REQUIRED}
+    return {
+        "values": values,
+        "altitude_type": xmp.get("AltitudeType", ""),
+        "model": xmp.get("Model") or exif["model"],
+        "focal_mm": exif["focal_mm"],
+        "time": _capture_time(exif, path),
+        "frame": frame,
+        "frame_source": source,
+    }
+
+
+def nominal_camera(model: str, focal_mm: float | None, size: tuple[int, int], path: Path) -> dict:
+    """The ``camera:`` block from the EXIF focal length and the model's pixel pitch."""
+    if model not in PIXEL_PITCH_UM or not focal_mm:
+        raise ImportInputError(
+            f"{path}: no sensor entry for model {model!r} (focal length {focal_mm} mm); give a "
+            f"calibration (--camera), known models: {sorted(PIXEL_PITCH_UM)}"
+        )
+    f_px = focal_mm / (PIXEL_PITCH_UM[model] * 1e-3)
+    w, h = size
+    return {
+        "width": w,
+        "height": h,
+        "fx": f_px,
+        "fy": f_px,
+        "cx": (w - 1) / 2,
+        "cy": (h - 1) / 2,
+        "distortion": [0.0] * 5,
+    }
+
+
+def import_dji(
+    folder: str | Path,
+    work: str | Path,
+    *,
+    camera: dict[str, Any] | None = None,
+    altitude: str | None = None,
+    name: str | None = None,
+    sources: dict[str, Any] | None = None,
+) -> ImportedCampaign:
+    """Read a folder of DJI thermal R-JPEGs into an :class:`ImportedCampaign`.
+
+    Args:
+        folder: the images (``*.jpg``; one camera).
+        work: a scratch folder for the extracted frames (PNG), e.g. a temporary folder.
+        camera: a ``camera:`` block (calibration) instead of the nominal one; its mount is
+            replaced by the camera-frame permutation (the gimbal angles are the camera's).
+        altitude: ``orthometric`` / ``ellipsoid`` instead of the datum read from AltitudeType.
+        name: the campaign's name (default: the folder's name).
+        sources: the ``sources`` block (default :func:`default_sources`).
+    """
+    folder, work = Path(folder), Path(work)
+    if not folder.is_dir():
+        raise ImportInputError(f"{folder}: no such folder of DJI images")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in SUFFIXES)
+    if not files:
+        raise ImportInputError(f"{folder}: holds no .jpg images")
+    work.mkdir(parents=True, exist_ok=True)
+    images = [read_image(p) for p in files]
+    first = images[0]
+    for p, im in zip(files, images, strict=True):
+        same = (im["model"], im["frame"].shape, im["frame"].dtype)
+        if same != (first["model"], first["frame"].shape, first["frame"].dtype):
+            raise ImportInputError(
+                f"{p}: {im['model']} {im['frame'].shape[1]}x{im['frame'].shape[0]} "
+                f"{im['frame'].dtype}, but {files[0].name} is {first['model']} "
+                f"{first['frame'].shape[1]}x{first['frame'].shape[0]} {first['frame'].dtype}; "
+                "one camera per folder"
+            )
+    h, w = first["frame"].shape
+    cam = (
+        dict(camera)
+        if camera
+        else nominal_camera(first["model"], first["focal_mm"], (w, h), files[0])
+    )
+    cam["mount"] = {"quaternion_wxyz": list(Q_FRD_CV), "translation_m": [0.0, 0.0, 0.0]}
+    types = {im["altitude_type"] for im in images}
+    datum = altitude or ("ellipsoid" if types == {"RtkAlt"} else "orthometric")
+    if altitude is None and "RtkAlt" in types and len(types) > 1:
+        raise ImportInputError(
+            f"{folder}: AltitudeType mixes {sorted(types)} (RTK and non-RTK heights); import "
+            "them separately or state --altitude"
+        )
+    times = [im["time"] for im in images]
+    timing = "EXIF DateTimeOriginal (+SubSecTimeOriginal), seconds from the first image"
+    if None in times or np.any(np.diff(np.array(times, dtype=float)) <= 0):
+        times = [float(i) for i in range(len(images))]  # order of the file names
+        timing = "file order (capture times missing or not increasing)"
+    t0 = times[0]
+    rows, frames = [], []
+    for p, im, t in zip(files, images, times, strict=True):
+        v = im["values"]
+        angles = [v["GimbalYawDegree"], v["GimbalPitchDegree"], v["GimbalRollDegree"]]
+        q = quat_from_euler_zyx(*np.deg2rad(angles))
+        rows.append((t - t0, v["GpsLatitude"], v["GpsLongitude"], v["AbsoluteAltitude"], *q))
+        png = work / f"{p.stem}.png"
+        if not cv2.imwrite(str(png), im["frame"]):
+            raise ImportInputError(f"cannot write {png}")
+        frames.append(ImportedFrame(png, t - t0))
+    if len(rows) == 1:
+        rows.append((rows[0][0] + 1e-3, *rows[0][1:]))
+    arr = np.array(rows, dtype=np.float64)
+    traj = ImportedTrajectory(
+        id=folder.name,
+        t=arr[:, 0],
+        lat=arr[:, 1],
+        lon=arr[:, 2],
+        alt=arr[:, 3],
+        q_wxyz=arr[:, 4:8],
+        frames=frames,
+    )
+    provenance = {
+        "importer": "dji",
+        "folder": str(folder),
+        "model": first["model"],
+        "frames": first["frame_source"],
+        "altitude": f"AbsoluteAltitude as {datum} (AltitudeType {sorted(types)})",
+        "attitude": "GimbalYaw/Pitch/RollDegree (the camera's own attitude)",
+        "time": timing,
+        "camera": "calibration given" if camera else "nominal: EXIF FocalLength / pixel pitch",
+        "not_recovered": [
+            "lens distortion (nominal camera)" if not camera else "",
+            "vehicle body attitude (FlightYaw/Pitch/RollDegree are not needed: gimbal angles)",
+        ],
+    }
+    return ImportedCampaign(
+        name=name or folder.name,
+        camera=cam,
+        poses={"attitude": "body_to_ned", "altitude": datum},
+        sources=sources or default_sources(),
+        trajectories=[traj],
+        provenance=provenance,
+    )
