@@ -11,6 +11,7 @@ ellipsoidal heights and a function that samples the DEM for heights above take-o
 from __future__ import annotations
 
 import hashlib
+import io
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from autoseg.config import CampaignConfig, CampaignError, load_config
+from autoseg.config import DEFAULT_MAX_POSE_GAP_S, CampaignConfig, CampaignError, load_config
 from autoseg.geo.datum import DEFAULT_GEOID_GRID, GeoidGrid, GeoidGridError
 from autoseg.geo.rotations import UNIT_TOLERANCE, slerp
 
@@ -37,6 +38,22 @@ class PoseLog:
     lon: np.ndarray
     alt: np.ndarray
     q: np.ndarray
+    #: the file line of each sample (``None``: one header line, no blank lines)
+    lines: np.ndarray | None = None
+
+    def line(self, i: int) -> int:
+        """The ``poses.csv`` line of sample ``i``."""
+        return int(self.lines[i]) if self.lines is not None else i + 2
+
+    def gap_at(self, time: float) -> tuple[int, float]:
+        """The sample interval holding ``time`` (inside the span): ``(i, t[i + 1] - t[i])``.
+
+        A time that equals a sample is no interpolation: its gap is 0.
+        """
+        i = int(np.clip(np.searchsorted(self.t, time, side="right") - 1, 0, len(self.t) - 2))
+        if time == self.t[i] or time == self.t[i + 1]:
+            return i, 0.0
+        return i, float(self.t[i + 1] - self.t[i])
 
     @property
     def span(self) -> tuple[float, float]:
@@ -63,12 +80,27 @@ class PoseLog:
 
 
 def _read_csv(path: Path, columns: tuple[str, ...], fix: str) -> pd.DataFrame:
+    """The CSV's rows; ``df.attrs["lines"]`` holds each row's file line (blank lines skipped)."""
     if not path.exists():
         raise CampaignError(f"{path} is missing; {fix}")
+    raw = path.read_bytes()
     try:
-        df = pd.read_csv(path, skipinitialspace=True)
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise CampaignError(
+            f"{path}:{line}: not UTF-8 text (byte {raw[exc.start]:#04x} at offset {exc.start}); "
+            "save the file as UTF-8"
+        ) from None
+    kept = [(n, ln) for n, ln in enumerate(text.splitlines(), start=1) if ln.strip()]
+    try:
+        df = pd.read_csv(io.StringIO("\n".join(ln for _, ln in kept)), skipinitialspace=True)
     except Exception as exc:  # pandas raises several parser errors
         raise CampaignError(f"{path}: cannot be parsed as CSV ({exc}); {fix}") from exc
+    if len(df) != len(kept) - 1:  # quoted newlines: fall back to counting rows
+        df.attrs["lines"] = np.arange(len(df)) + 2
+    else:
+        df.attrs["lines"] = np.array([n for n, _ in kept[1:]], dtype=np.int64)
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in columns if c not in df.columns]
     if missing:
@@ -85,12 +117,13 @@ def read_pose_log(path: Path) -> PoseLog:
     fix = "it is the EKF log with columns " + ", ".join(POSE_COLUMNS)
     df = _read_csv(path, POSE_COLUMNS, fix)
     values = df[list(POSE_COLUMNS)].apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
+    lines = df.attrs["lines"]
     bad = ~np.isfinite(values)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raw = path.read_text().splitlines()[row + 1].strip()
+        raw = path.read_text(encoding="utf-8-sig").splitlines()[lines[row] - 1].strip()
         raise CampaignError(
-            f"{path}:{row + 2}: column `{POSE_COLUMNS[col]}` is not a finite number in "
+            f"{path}:{lines[row]}: column `{POSE_COLUMNS[col]}` is not a finite number in "
             f"{raw!r} ({int(bad.any(axis=1).sum())} row(s) affected); remove or repair the "
             "row(s) (the EKF had no solution there)"
         )
@@ -101,7 +134,7 @@ def read_pose_log(path: Path) -> PoseLog:
     if off.any():
         row = int(np.flatnonzero(off)[0])
         raise CampaignError(
-            f"{path}:{row + 2}: quaternion (qw, qx, qy, qz) = {q[row].tolist()} has norm "
+            f"{path}:{lines[row]}: quaternion (qw, qx, qy, qz) = {q[row].tolist()} has norm "
             f"{norms[row]:.6f}, not 1; write unit quaternions (Hamilton, scalar first, body FRD "
             "-> NED); a norm far from 1 often means the columns are in the wrong order"
         )
@@ -109,7 +142,7 @@ def read_pose_log(path: Path) -> PoseLog:
     if (steps <= 0).any():
         row = int(np.flatnonzero(steps <= 0)[0]) + 1
         raise CampaignError(
-            f"{path}:{row + 2}: timestamp {t[row]} does not increase after {t[row - 1]}; sort "
+            f"{path}:{lines[row]}: timestamp {t[row]} does not increase after {t[row - 1]}; sort "
             "the log by time and drop duplicate samples"
         )
     if len(t) < 2:
@@ -117,10 +150,10 @@ def read_pose_log(path: Path) -> PoseLog:
     if (np.abs(lat) > 90).any() or (np.abs(lon) > 180).any():
         row = int(np.flatnonzero((np.abs(lat) > 90) | (np.abs(lon) > 180))[0])
         raise CampaignError(
-            f"{path}:{row + 2}: lat/lon ({lat[row]}, {lon[row]}) out of range; they are WGS84 "
+            f"{path}:{lines[row]}: lat/lon ({lat[row]}, {lon[row]}) out of range; they are WGS84 "
             "degrees (are the columns swapped or in radians?)"
         )
-    return PoseLog(path=path, t=t, lat=lat, lon=lon, alt=alt, q=q / norms[:, None])
+    return PoseLog(path=path, t=t, lat=lat, lon=lon, alt=alt, q=q / norms[:, None], lines=lines)
 
 
 @dataclass(frozen=True)
@@ -199,7 +232,7 @@ class Trajectory:
             ground = dem_height(float(self.poses.lat[0]), float(self.poses.lon[0]))
             if not np.isfinite(ground):
                 raise CampaignError(
-                    f"{self.poses.path}:2: the DEM has no elevation under the first pose "
+                    f"{self.poses.path}:{self.poses.line(0)}: the DEM has no elevation under the first pose "
                     f"({self.poses.lat[0]:.6f}, {self.poses.lon[0]:.6f}), needed for altitude "
                     "'above_takeoff'; extend the elevation raster or use orthometric altitudes"
                 )
@@ -212,12 +245,36 @@ class Trajectory:
         ]
 
 
-def read_trajectory(root: Path, time_offset_s: float = 0.0) -> Trajectory:
+def _inside(path: Path, boundary: Path | None, what: str, where: str) -> None:
+    """Refuse ``path`` when, symlinks resolved, it leaves the campaign folder ``boundary``."""
+    if boundary is None:
+        return
+    real = path.resolve()
+    if not real.is_relative_to(boundary):
+        raise CampaignError(
+            f"{where}: {what} {path} resolves to {real}, outside the campaign {boundary} (a "
+            "symlink?); copy the file into the campaign instead of linking to it"
+        )
+
+
+def read_trajectory(
+    root: Path,
+    time_offset_s: float = 0.0,
+    *,
+    max_gap_s: float = DEFAULT_MAX_POSE_GAP_S,
+    campaign: Path | None = None,
+) -> Trajectory:
     """Read ``frames.csv`` and ``poses.csv`` of one trajectory folder, validating both.
 
-    Frames whose time the pose log does not cover, or whose file is missing, are kept in
-    :attr:`Trajectory.skipped` with a reason instead of failing the trajectory.
+    Frames whose time the pose log does not cover, whose time falls between two pose samples more
+    than ``max_gap_s`` apart (no interpolation across a hole in the log), or whose file is
+    missing, are kept in :attr:`Trajectory.skipped` with a reason instead of failing the
+    trajectory. With ``campaign`` (the campaign folder, resolved) every file read must stay inside
+    it after resolving symlinks.
     """
+    boundary = campaign.resolve() if campaign is not None else None
+    for name in ("poses.csv", "frames.csv"):
+        _inside(root / name, boundary, name, str(root))
     poses = read_pose_log(root / "poses.csv")
     frames_csv = root / "frames.csv"
     df = _read_csv(frames_csv, FRAME_COLUMNS, "it lists the thermal frames: frame, timestamp")
@@ -226,7 +283,7 @@ def read_trajectory(root: Path, time_offset_s: float = 0.0) -> Trajectory:
     skipped: list[SkippedFrame] = []
     seen: dict[str, int] = {}
     for i, (name, ts) in enumerate(zip(df["frame"].astype(str), stamps, strict=True)):
-        line = i + 2
+        line = int(df.attrs["lines"][i])
         rel = Path(name.strip())
         if not np.isfinite(ts):
             raise CampaignError(
@@ -249,15 +306,32 @@ def read_trajectory(root: Path, time_offset_s: float = 0.0) -> Trajectory:
             )
         seen[stem] = line
         label = root / "labels" / f"{stem}.png"
+        where = f"{frames_csv}:{line}"
+        _inside(root / rel, boundary, "frame", where)
+        if label.exists():
+            _inside(label, boundary, "ground truth", where)
         frame = Frame(i, line, root / rel, stem, float(ts), label if label.exists() else None)
         t = ts + time_offset_s
-        if not (poses.t[0] <= t <= poses.t[-1]):
+        covered = poses.t[0] <= t <= poses.t[-1]
+        k, gap = poses.gap_at(t) if covered else (0, 0.0)
+        if not covered:
             skipped.append(
                 SkippedFrame(
                     frame,
                     f"{frames_csv}:{line}: frame time {ts:.3f} s (+ offset {time_offset_s} s) lies "
                     f"outside the pose log {poses.path.name} span [{poses.t[0]:.3f}, "
                     f"{poses.t[-1]:.3f}] s; check poses.time_offset_s or the clocks",
+                )
+            )
+        elif gap > max_gap_s:
+            skipped.append(
+                SkippedFrame(
+                    frame,
+                    f"{frames_csv}:{line}: frame time {ts:.3f} s falls in a {gap:.3f} s gap of "
+                    f"the pose log ({poses.path.name} lines {poses.line(k)}-{poses.line(k + 1)}, "
+                    f"t = {poses.t[k]:.3f} to {poses.t[k + 1]:.3f} s), longer than "
+                    f"poses.max_gap_s = {max_gap_s} s; the pose is not interpolated across it "
+                    "(repair the log or raise poses.max_gap_s)",
                 )
             )
         elif not frame.path.exists():
@@ -346,7 +420,15 @@ def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Ca
     if not ids:
         raise CampaignError(f"{traj_root} holds no trajectory folders")
     geoid = campaign_geoid(config, root)  # a missing grid fails here, before any work
-    trajs = [read_trajectory(traj_root / i, config.poses.time_offset_s) for i in ids]
+    trajs = [
+        read_trajectory(
+            traj_root / i,
+            config.poses.time_offset_s,
+            max_gap_s=config.poses.max_gap_s,
+            campaign=root,
+        )
+        for i in ids
+    ]
     for t in trajs:
         t.geoid = geoid
     return Campaign(root, config, trajs)

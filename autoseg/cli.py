@@ -273,7 +273,10 @@ def validate(
         check_refiner(choice.name, options)
     typer.echo(f"campaign {camp.config.name}: {site.crs}, {len(camp.trajectories)} trajectories")
     for r in rasters:
-        typer.echo(f"  {r.kind}: {r.path} ({r.crs}, {r.size[0]}x{r.size[1]}, {r.bands} bands)")
+        under = "".join(f", {tid} {f:.0%} of poses" for tid, f in r.coverage.items())
+        typer.echo(
+            f"  {r.kind}: {r.path} ({r.crs}, {r.size[0]}x{r.size[1]}, {r.bands} bands{under})"
+        )
     if choice is not None:
         typer.echo(f"  refiner {choice.name} starts ({choice.reason})")
     for t in camp.trajectories:

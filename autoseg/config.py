@@ -27,6 +27,9 @@ from autoseg import classes
 from autoseg.errors import AutosegError
 
 CONFIG_NAME = "campaign.yaml"
+#: Longest interval between pose samples interpolated across (s): a 1 Hz GNSS log that drops
+#: one sample passes; see ``poses.max_gap_s``.
+DEFAULT_MAX_POSE_GAP_S = 2.0
 
 
 class CampaignError(AutosegError, ValueError):
@@ -120,6 +123,8 @@ class PosesConfig(_Strict):
     geoid_height_m: float | None = None
     geoid_grid: str | None = None
     time_offset_s: float = 0.0
+    max_gap_s: float = Field(default=DEFAULT_MAX_POSE_GAP_S, gt=0)
+    """Longest interval between two pose samples that a frame time may be interpolated in (s)."""
     sigma_position_m: float | None = Field(default=None, gt=0)
     """1-sigma horizontal position error of the pose log, metres (per-pixel confidence)."""
     sigma_attitude_deg: float | None = Field(default=None, gt=0)

@@ -235,3 +235,104 @@ def test_load_campaign_and_manifest_hash(tmp_path):
     assert manifest_hash(tmp_path) != h
     with pytest.raises(CampaignError, match="unknown trajectories"):
         load_campaign(tmp_path, ["t9"])
+
+
+# -- issue 12: blank lines, pose gaps, symlinks out of the campaign ------------------------------
+
+
+def test_blank_lines_keep_reported_line_numbers(tmp_path):
+    path = tmp_path / "poses.csv"
+    path.write_text(
+        "timestamp,lat,lon,alt,qw,qx,qy,qz\n"
+        "0.0,37.0,-84.0,100.0,1,0,0,0\n"
+        "\n"
+        "   \n"
+        "1.0,37.0,-84.0,100.0,0.9,0.1,0,0\n"  # line 5: quaternion of norm 0.906
+    )
+    with pytest.raises(CampaignError, match=r"poses.csv:5: quaternion"):
+        read_pose_log(path)
+    path.write_text(path.read_text().replace("0.9,0.1,0,0", "1,0,0,x"))
+    with pytest.raises(
+        CampaignError, match=r"poses.csv:5: column `qz`.*'1.0,37.0,-84.0,100.0,1,0,0,x'"
+    ):
+        read_pose_log(path)
+    traj = _trajectory(tmp_path / "t")
+    (traj / "frames.csv").write_text(
+        "frame,timestamp\n\nframes/f000.png,0.5\n\nframes/f000.png,0.6\n"
+    )
+    with pytest.raises(CampaignError, match="frames.csv:5: frame stem 'f000' repeats line 3"):
+        read_trajectory(traj)
+
+
+def test_non_utf8_csv_names_the_file(tmp_path):
+    path = tmp_path / "poses.csv"
+    path.write_bytes(b"timestamp,lat,lon,alt,qw,qx,qy,qz\n0,37,-84,1,1,0,0,0 \xff\n")
+    with pytest.raises(CampaignError, match=r"poses.csv:2: not UTF-8 text \(byte 0xff"):
+        read_pose_log(path)
+
+
+def _gap_trajectory(root: Path) -> Path:
+    """Poses at 10 Hz from 0 to 2 s and 62 to 64 s (a 60 s hole), frames every 0.5 s around it."""
+    traj = root / "trajectories" / "t1"
+    (traj / "frames").mkdir(parents=True)
+    times = [round(0.1 * i, 1) for i in range(21)] + [round(62 + 0.1 * i, 1) for i in range(21)]
+    _write_poses(traj / "poses.csv", [[t, 37.0, -84.0, 100.0, 1, 0, 0, 0] for t in times])
+    frames = [0.5, 1.5, 2.0, 30.0, 61.9, 62.0, 63.5]
+    lines = ["frame,timestamp"]
+    for i, t in enumerate(frames):
+        (traj / f"frames/f{i}.png").write_bytes(b"")
+        lines.append(f"frames/f{i}.png,{t}")
+    (traj / "frames.csv").write_text("\n".join(lines) + "\n")
+    return traj
+
+
+def test_frames_inside_a_pose_gap_are_skipped_with_the_reason(tmp_path):
+    traj = read_trajectory(_gap_trajectory(tmp_path))
+    assert [f.stem for f in traj.frames] == ["f0", "f1", "f2", "f5", "f6"]  # 2.0, 62.0: samples
+    assert [s.frame.stem for s in traj.skipped] == ["f3", "f4"]
+    reason = traj.skipped[0].reason
+    assert "frames.csv:5: frame time 30.000 s falls in a 60.000 s gap" in reason
+    assert "poses.csv lines 22-23, t = 2.000 to 62.000 s" in reason
+    assert "poses.max_gap_s = 2.0 s" in reason
+    wide = read_trajectory(_gap_trajectory(tmp_path / "w"), max_gap_s=61.0)
+    assert len(wide.frames) == 7 and not wide.skipped
+
+
+def test_max_gap_is_configurable_in_campaign_yaml(tmp_path):
+    (tmp_path / "campaign.yaml").write_text(GOOD.replace("poses:\n", "poses:\n  max_gap_s: 90\n"))
+    _gap_trajectory(tmp_path)
+    assert load_campaign(tmp_path).frame_count == 7
+    (tmp_path / "campaign.yaml").write_text(GOOD)
+    assert load_campaign(tmp_path).frame_count == 5
+
+
+def test_symlinks_out_of_the_campaign_are_refused(tmp_path):
+    campaign = tmp_path / "c"
+    (campaign).mkdir()
+    (campaign / "campaign.yaml").write_text(GOOD)
+    traj = _trajectory(campaign)
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (outside / "secret.png").write_bytes(b"")
+    assert load_campaign(campaign).frame_count == 3
+    # one frame linked out
+    (traj / "frames/f000.png").unlink()
+    (traj / "frames/f000.png").symlink_to(outside / "secret.png")
+    with pytest.raises(CampaignError, match=r"frames.csv:2: frame .*f000.png resolves to .*secret"):
+        load_campaign(campaign)
+    # the whole frames/ folder linked out
+    (traj / "frames/f000.png").unlink()
+    for f in (traj / "frames").iterdir():
+        f.rename(outside / f.name)
+    (traj / "frames").rmdir()
+    (traj / "frames").symlink_to(outside, target_is_directory=True)
+    with pytest.raises(CampaignError, match="outside the campaign"):
+        load_campaign(campaign)
+    # a link that stays inside the campaign is fine
+    (traj / "frames").unlink()
+    (campaign / "store").mkdir()
+    for f in outside.iterdir():
+        f.rename(campaign / "store" / f.name)
+    (traj / "frames").symlink_to(campaign / "store", target_is_directory=True)
+    (campaign / "store" / "f000.png").write_bytes(b"")
+    assert load_campaign(campaign).frame_count == 3
