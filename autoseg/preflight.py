@@ -1,4 +1,4 @@
-"""Checks a run needs to pass before its first frame: local rasters open, the refiner starts.
+"""Checks a run passes before its first frame: rasters open and lie under the flights, refiner.
 
 ``autoseg validate``, ``autoseg run`` and the campaign flow call these so that a campaign that
 cannot be labelled fails once, in about a second, with one message naming the fix, instead of
@@ -8,11 +8,13 @@ after retries or once per frame batch.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import rasterio
+from pyproj import Transformer
 from rasterio.errors import RasterioIOError
 
 from autoseg.campaign import Campaign
@@ -31,14 +33,32 @@ class RasterInfo:
     crs: str
     size: tuple[int, int]
     bands: int
+    #: trajectory id -> fraction of its poses over the raster's extent (land cover, elevation)
+    coverage: dict[str, float] = field(default_factory=dict)
+
+
+def _pose_coverage(campaign: Campaign, ds: rasterio.io.DatasetReader) -> dict[str, float]:
+    """Fraction of each trajectory's poses (WGS84) that lie inside ``ds``'s extent."""
+    to_raster = Transformer.from_crs("EPSG:4326", ds.crs, always_xy=True)
+    b = ds.bounds
+    out = {}
+    for t in campaign.trajectories:
+        x, y = to_raster.transform(np.asarray(t.poses.lon), np.asarray(t.poses.lat))
+        inside = (x >= b.left) & (x <= b.right) & (y >= b.bottom) & (y <= b.top)
+        out[t.id] = float(np.mean(inside)) if len(inside) else 0.0
+    return out
 
 
 def check_local_rasters(campaign: Campaign) -> list[RasterInfo]:
-    """Open every local raster of ``campaign.yaml``'s ``sources`` and check it has a CRS.
+    """Open every local raster of ``campaign.yaml``'s ``sources``; check its CRS and coverage.
+
+    Land cover and elevation must lie under some of every trajectory's poses (the flight path;
+    views reach farther, which the terrain's coverage in ``terrain.json`` reports); a trajectory
+    flown entirely outside a raster cannot be labelled.
 
     Raises:
-        RasterReadError: a raster does not exist, cannot be read, or has no CRS; the message names
-            the ``sources.<layer>`` entry and the fix.
+        RasterReadError: a raster does not exist, cannot be read, has no CRS, or lies under none
+            of a trajectory's poses; the message names the ``sources.<layer>`` entry and the fix.
     """
     infos = []
     for kind in LAYERS:
@@ -55,6 +75,7 @@ def check_local_rasters(campaign: Campaign) -> list[RasterInfo]:
         try:
             with rasterio.open(path) as ds:
                 crs, size, bands = ds.crs, (ds.width, ds.height), ds.count
+                coverage = _pose_coverage(campaign, ds) if crs and kind != "imagery" else {}
         except RasterioIOError as exc:
             raise RasterReadError(
                 f"{kind} raster {path} cannot be read ({one_line(exc)}); it must be a GeoTIFF/COG "
@@ -65,7 +86,14 @@ def check_local_rasters(campaign: Campaign) -> list[RasterInfo]:
                 f"{kind} raster {path} has no CRS; assign one (e.g. `gdal_edit.py -a_srs "
                 "EPSG:32616 FILE`) or export it again with georeferencing"
             )
-        infos.append(RasterInfo(kind, path, crs.to_string(), size, bands))
+        outside = [tid for tid, f in coverage.items() if f == 0.0]
+        if outside:
+            raise RasterReadError(
+                f"{kind} raster {path} lies under none of the poses of trajectory "
+                f"{', '.join(outside)}; give a raster that covers the flights ({where}) or leave "
+                "the trajectory out (--trajectory)"
+            )
+        infos.append(RasterInfo(kind, path, crs.to_string(), size, bands, coverage))
     return infos
 
 

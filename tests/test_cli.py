@@ -206,3 +206,46 @@ def test_progress_bar_shows_the_stage():
     finally:
         Progress.install(None)
         bar.close()
+
+
+def _crop_dem_at(campaign, fraction_of_poses: float) -> None:
+    """Rewrite the campaign's DEM keeping only the columns west of a pose quantile."""
+    import numpy as np
+    import rasterio
+    from pyproj import Transformer
+    from rasterio.windows import Window
+    from rasterio.windows import transform as window_transform
+
+    from autoseg.campaign import load_campaign
+
+    path = campaign / "rasters" / "dem_3m.tif"
+    poses = load_campaign(campaign).trajectories[0].poses
+    with rasterio.open(path) as ds:
+        x, _ = Transformer.from_crs("EPSG:4326", ds.crs, always_xy=True).transform(
+            poses.lon, poses.lat
+        )
+        cut = np.quantile(x, fraction_of_poses) if fraction_of_poses > 0 else x.min() - 50.0
+        cols = int((cut - ds.bounds.left) / ds.res[0])
+        window = Window(0, 0, cols, ds.height)
+        data, profile = ds.read(window=window), ds.profile
+        profile.update(width=cols, transform=window_transform(window, ds.transform))
+    path.unlink()
+    with rasterio.open(path, "w", **profile) as out:
+        out.write(data)
+
+
+def test_validate_reports_pose_coverage_of_each_raster(broken_campaign):
+    _crop_dem_at(broken_campaign, 0.5)
+    res = CliRunner().invoke(app, ["validate", str(broken_campaign)], terminal_width=250)
+    assert res.exit_code == 0, res.output
+    [line] = [line for line in res.output.splitlines() if line.strip().startswith("elevation:")]
+    share = int(line.rsplit("t01_along_river ", 1)[1].split("%")[0])
+    assert 35 <= share <= 65  # about the half west of the median pose
+    [lc] = [line for line in res.output.splitlines() if line.strip().startswith("landcover:")]
+    assert lc.endswith("t01_along_river 100% of poses)")
+
+
+def test_validate_rejects_a_raster_under_none_of_a_trajectory(broken_campaign):
+    _crop_dem_at(broken_campaign, 0.0)  # ends 50 m west of the westernmost pose
+    line = _one_line_error(CliRunner().invoke(app, ["validate", str(broken_campaign)]))
+    assert "lies under none of the poses of trajectory t01_along_river" in line
