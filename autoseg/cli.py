@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import logging
 import os
 import sys
 from enum import StrEnum
@@ -66,6 +68,34 @@ def _user_error(exc: BaseException) -> None:
     if _DEBUG["on"]:
         raise exc
     _fail(f"error: {one_line(exc)}")
+
+
+class _UserErrorRecords(logging.Filter):
+    """Drops log records carrying a user error: the command prints it once, as one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from autoseg.errors import AutosegError
+
+        return not (record.exc_info and isinstance(record.exc_info[1], AutosegError))
+
+
+@contextlib.contextmanager
+def _user_errors_logged_once():  # noqa: ANN202
+    """While a flow runs: Prefect's tracebacks of a user error stay out (unless --debug)."""
+    if _DEBUG["on"]:
+        yield
+        return
+    names = [n for n in list(logging.Logger.manager.loggerDict) if n.startswith("prefect")]
+    loggers = [logging.getLogger(), *(logging.getLogger(n) for n in names)]
+    handlers = {h for lg in loggers for h in lg.handlers}
+    only_one = _UserErrorRecords()
+    for h in handlers:
+        h.addFilter(only_one)
+    try:
+        yield
+    finally:
+        for h in handlers:
+            h.removeFilter(only_one)
 
 
 def _user_errors(command):  # noqa: ANN001, ANN201 (a typer command)
@@ -147,7 +177,10 @@ def run(
     from tasks.runtime import Progress
 
     total = camp.frame_count + sum(len(t.skipped) for t in camp.trajectories)
-    with tqdm(total=total, unit="frame", desc=camp.config.name, file=sys.stderr) as bar:
+    with (
+        tqdm(total=total, unit="frame", desc=camp.config.name, file=sys.stderr) as bar,
+        _user_errors_logged_once(),
+    ):
         Progress.install(bar)
         try:
             result = campaign_flow(

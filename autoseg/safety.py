@@ -8,17 +8,22 @@ Three rules, written once and used by the CLI, the flows and every writer of a r
   ``OUT/.autoseg.lock``; the holder's PID, host and start time in ``OUT/.autoseg.lock.json``
   name it to the run that is refused, and tell a dead holder from a live one);
 * :func:`redact` / :func:`redact_url`: URLs lose their userinfo and query string (SAS tokens,
-  signatures, API keys) before they reach ``run.json``, ``metrics.json``, the report or MLflow.
+  signatures, API keys) before they reach ``run.json``, ``metrics.json``, the report or MLflow;
+* :func:`check_untrusted_campaign`: a campaign from the inbox or the REST API reads only its own
+  folder and the providers' endpoints unless :class:`SourcePolicy` (a deployment setting) says
+  otherwise, and never makes the worker fetch from the local network.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import ipaddress
 import json
 import os
 import re
 import socket
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
@@ -249,3 +254,128 @@ def redact(obj: Any) -> Any:
     if isinstance(obj, list):
         return [redact(v) for v in obj]
     return obj
+
+
+# -- what an untrusted campaign may make the worker read ----------------------------------------
+
+#: Deployment settings (environment of the worker) that widen :class:`SourcePolicy`.
+ALLOW_REMOTE_ENV = "AUTOSEG_ALLOW_REMOTE_SOURCES"
+ALLOW_OUTSIDE_ENV = "AUTOSEG_ALLOW_OUTSIDE_PATHS"
+
+
+class UntrustedInputError(CampaignError):
+    """An untrusted campaign names something the deployment does not allow it to read."""
+
+
+def _truthy(value: str | None) -> bool:
+    return (value or "").strip().lower() in ("1", "true", "yes", "on")
+
+
+@dataclass(frozen=True)
+class SourcePolicy:
+    """What a campaign that arrived through the inbox or the REST API may make the worker read.
+
+    By default only files inside the campaign folder and the providers' own endpoints (the public
+    Planetary Computer STAC API, Earth Engine). Addresses on the local network (loopback, private,
+    link-local, multicast, reserved) are never fetched, whatever the policy.
+
+    Attributes:
+        allow_remote: URLs named by the campaign (``path: https://...``, ``url:``, ``sas_url:``)
+            may be fetched (deployment setting ``AUTOSEG_ALLOW_REMOTE_SOURCES=1``).
+        allow_outside: paths outside the campaign folder may be read
+            (``AUTOSEG_ALLOW_OUTSIDE_PATHS=1``).
+    """
+
+    allow_remote: bool = False
+    allow_outside: bool = False
+
+    @classmethod
+    def from_env(cls, env: Mapping[str, str] | None = None) -> SourcePolicy:
+        """The policy the deployment's environment sets."""
+        env = os.environ if env is None else env
+        return cls(_truthy(env.get(ALLOW_REMOTE_ENV)), _truthy(env.get(ALLOW_OUTSIDE_ENV)))
+
+
+def _url_of(value: str) -> str | None:
+    """The URL inside ``value`` (``/vsicurl/https://...`` -> ``https://...``), else ``None``."""
+    match = re.search(r"[a-zA-Z][a-zA-Z0-9+.-]*://\S*", value)
+    return match.group(0) if match else None
+
+
+def local_network_address(host: str) -> str | None:
+    """The first address of ``host`` on the local network (or unresolvable), else ``None``."""
+    try:
+        infos = socket.getaddrinfo(host, None, proto=socket.IPPROTO_TCP)
+    except (socket.gaierror, UnicodeError):
+        return "unresolvable"
+    for info in infos:
+        addr = ipaddress.ip_address(info[4][0].split("%")[0])
+        if (
+            addr.is_loopback
+            or addr.is_private
+            or addr.is_link_local
+            or addr.is_multicast
+            or addr.is_reserved
+            or addr.is_unspecified
+        ):
+            return str(addr)
+    return None
+
+
+def check_untrusted_campaign(
+    root: str | Path, config: CampaignConfig, policy: SourcePolicy | None = None
+) -> None:
+    """Refuse what an untrusted campaign may not make the worker read or fetch.
+
+    Checked: every ``sources`` layer (its ``path`` and any ``url``, ``sas_url``,
+    ``service_account_key``, ``cache_dir`` option), ``refinement.imagery``, a preset file and
+    ``poses.geoid_grid``.
+
+    Raises:
+        UntrustedInputError: naming the key, the value (redacted) and the deployment setting.
+    """
+    policy = policy or SourcePolicy.from_env()
+    root = Path(root).resolve()
+    named: list[tuple[str, str]] = []
+    for kind in ("landcover", "elevation", "imagery"):
+        layer = getattr(config.sources, kind)
+        if layer is None:
+            continue
+        for key in ("path", "url", "sas_url", "service_account_key", "cache_dir"):
+            value = layer.options.get(key)
+            if isinstance(value, str):
+                named.append((f"sources.{kind}.{key}", value))
+    for key, value in (
+        ("refinement.imagery", config.refinement.imagery),
+        ("refinement.preset", config.refinement.preset),
+        ("poses.geoid_grid", config.poses.geoid_grid),
+    ):
+        if value and (key != "refinement.preset" or value.endswith((".yaml", ".yml"))):
+            named.append((key, value))
+    for key, value in named:
+        url = _url_of(value)
+        if url is not None:
+            if not policy.allow_remote:
+                raise UntrustedInputError(
+                    f"{key}: {redact_text(value)}: campaigns from the inbox or the REST API may "
+                    f"not name URLs; the deployment allows them with {ALLOW_REMOTE_ENV}=1"
+                )
+            host = urlsplit(url).hostname or ""
+            local = local_network_address(host)
+            if local is not None:
+                raise UntrustedInputError(
+                    f"{key}: {redact_text(value)}: host {host!r} is on the local network or "
+                    f"cannot be resolved ({local}); an untrusted campaign never makes the worker "
+                    "fetch from it"
+                )
+            continue
+        path = Path(value.removeprefix("/vsizip/").removeprefix("/vsigzip/"))
+        if key == "poses.geoid_grid" and os.sep not in value:
+            continue  # a grid name looked up in PROJ's folders
+        real = (path if path.is_absolute() else root / path).resolve()
+        if not real.is_relative_to(root) and not policy.allow_outside:
+            raise UntrustedInputError(
+                f"{key}: {value} resolves to {real}, outside the campaign {root}; campaigns from "
+                "the inbox or the REST API read only their own folder; the deployment allows "
+                f"other paths with {ALLOW_OUTSIDE_ENV}=1"
+            )

@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal
 
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
+from prefect.runtime import deployment
 from prefect.task_runners import ThreadPoolTaskRunner
 from pydantic import Field
 
@@ -29,7 +30,14 @@ from autoseg.outputs import write_json
 from autoseg.pipeline import LabelSettings
 from autoseg.preflight import check_local_rasters, check_refiner
 from autoseg.refine.registry import refiner_choices, resolve_refiner
-from autoseg.safety import OutputLock, check_output_location, input_paths, redact
+from autoseg.safety import (
+    OutputLock,
+    SourcePolicy,
+    check_output_location,
+    check_untrusted_campaign,
+    input_paths,
+    redact,
+)
 from flows.trajectory import trajectory_flow
 from tasks import metric_keys, runtime, tracking
 from tasks.report import report_task
@@ -139,6 +147,8 @@ def campaign_flow(
     camp = runtime.campaign(campaign_dir, trajectories)
     config = with_source_overrides(camp.config, sources)  # validated before any work
     check_output_location(out_dir, input_paths(camp.root, config))  # never into an input
+    if deployment.id is not None:  # inbox / REST / UI runs: the campaign is untrusted
+        check_untrusted_campaign(camp.root, config, SourcePolicy.from_env())
     with OutputLock(out_dir, purpose=f"label-campaign {campaign_dir}"):  # one run per folder
         return _label_campaign(
             logger=logger,

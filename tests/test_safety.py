@@ -19,6 +19,7 @@ from autoseg.safety import (
     OutputLocationError,
     OutputLock,
     OutputLockedError,
+    SourcePolicy,
     check_output_location,
     input_paths,
     redact,
@@ -180,3 +181,87 @@ def test_redact_walks_records_and_text():
     assert out["sources"]["elevation"]["path"] == "/vsicurl/https://REDACTED@h/x.tif?REDACTED"
     assert out["items"][0] == "see https://h/y.tif?REDACTED, then retry"
     assert out["n"] == 3 and out["local"] == "/data/campaign/dem.tif"
+
+
+# -- untrusted campaigns (inbox / REST) ---------------------------------------------------------
+
+
+def _untrusted(tiny_campaign, **layers):
+    from autoseg.config import with_source_overrides
+
+    camp = load_campaign(tiny_campaign)
+    return camp.root, with_source_overrides(camp.config, layers)
+
+
+def test_a_campaign_reading_only_itself_passes(tiny_campaign):
+    from autoseg.safety import check_untrusted_campaign
+
+    root, config = _untrusted(tiny_campaign)
+    check_untrusted_campaign(root, config, SourcePolicy())
+
+
+@pytest.mark.parametrize(
+    ("layer", "match"),
+    [
+        ({"path": "/etc/passwd"}, "resolves to /etc/passwd, outside the campaign"),
+        ({"path": "../../../../etc/hosts"}, "outside the campaign"),
+        ({"path": "https://93.184.216.34/dem.tif?sig=S3CRET"}, "may not name URLs"),
+        ({"provider": "local", "path": "/vsicurl/http://169.254.169.254/latest"}, "URLs"),
+    ],
+)
+def test_untrusted_campaign_may_not_read_outside_or_name_urls(tiny_campaign, layer, match):
+    from autoseg.safety import UntrustedInputError, check_untrusted_campaign
+
+    root, config = _untrusted(tiny_campaign, elevation=layer)
+    with pytest.raises(UntrustedInputError, match=match) as err:
+        check_untrusted_campaign(root, config, SourcePolicy())
+    assert "S3CRET" not in str(err.value) and "sources.elevation.path" in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "url",
+    [
+        "http://127.0.0.1:8080/dem.tif",
+        "/vsicurl/http://169.254.169.254/latest/meta-data",
+        "https://10.0.0.7/dem.tif",
+        "http://[::1]/dem.tif",
+        "http://localhost/dem.tif",
+        "http://no-such-host.invalid/dem.tif",
+    ],
+)
+def test_local_network_is_never_fetched_even_when_urls_are_allowed(tiny_campaign, url):
+    from autoseg.safety import UntrustedInputError, check_untrusted_campaign
+
+    root, config = _untrusted(tiny_campaign, elevation={"path": url})
+    with pytest.raises(UntrustedInputError, match="never makes the worker fetch"):
+        check_untrusted_campaign(root, config, SourcePolicy(allow_remote=True))
+
+
+def test_service_endpoints_named_by_the_campaign_are_checked(tiny_campaign):
+    from autoseg.safety import UntrustedInputError, check_untrusted_campaign
+
+    pc = {"provider": "planetary-computer", "collection": "3dep-seamless"}
+    root, config = _untrusted(tiny_campaign, elevation=pc)
+    check_untrusted_campaign(root, config, SourcePolicy())  # the provider's own endpoint
+    root, config = _untrusted(tiny_campaign, elevation={**pc, "url": "http://192.168.1.2/stac"})
+    with pytest.raises(UntrustedInputError, match="sources.elevation.url: .*may not name URLs"):
+        check_untrusted_campaign(root, config, SourcePolicy())
+    with pytest.raises(UntrustedInputError, match="192.168.1.2.*local network"):
+        check_untrusted_campaign(root, config, SourcePolicy(allow_remote=True))
+    root, config = _untrusted(tiny_campaign, elevation={**pc, "cache_dir": "/tmp/anywhere"})
+    with pytest.raises(UntrustedInputError, match="sources.elevation.cache_dir"):
+        check_untrusted_campaign(root, config, SourcePolicy())
+
+
+def test_deployment_settings_widen_the_policy(tiny_campaign):
+    from autoseg.safety import check_untrusted_campaign
+
+    policy = SourcePolicy.from_env(
+        {"AUTOSEG_ALLOW_REMOTE_SOURCES": "1", "AUTOSEG_ALLOW_OUTSIDE_PATHS": "true"}
+    )
+    assert policy == SourcePolicy(allow_remote=True, allow_outside=True)
+    assert SourcePolicy.from_env({}) == SourcePolicy()
+    root, config = _untrusted(tiny_campaign, elevation={"path": "https://93.184.216.34/d.tif"})
+    check_untrusted_campaign(root, config, policy)  # a public address, allowed
+    root, config = _untrusted(tiny_campaign, elevation={"path": "/etc/passwd"})
+    check_untrusted_campaign(root, config, policy)

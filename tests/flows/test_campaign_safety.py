@@ -159,3 +159,28 @@ def test_signed_urls_and_env_credentials_are_never_recorded(
     recorded = json.dumps({**mlflow_run.data.params, **mlflow_run.data.tags})
     assert "REDACTED" in mlflow_run.data.params["sources.elevation.path"]
     assert not [s for s in secrets if s in recorded]
+
+
+def test_deployment_runs_treat_the_campaign_as_untrusted(
+    harness, tiny_campaign, tmp_path, monkeypatch
+):
+    """A run started through a deployment (inbox, REST, UI) may not read outside its campaign."""
+    from autoseg.safety import UntrustedInputError
+    from flows.campaign import campaign_flow
+
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    shutil.copy(tiny_campaign / "rasters" / "dem_3m.tif", outside / "dem.tif")
+    sources = {"elevation": {"provider": "local", "path": str(outside / "dem.tif")}}
+    monkeypatch.setenv("PREFECT__RUNTIME__DEPLOYMENT__ID", "00000000-0000-0000-0000-000000000001")
+    with pytest.raises(UntrustedInputError, match="outside the campaign.*AUTOSEG_ALLOW_OUTSIDE"):
+        campaign_flow(
+            str(tiny_campaign), str(tmp_path / "out"), refiner="none", track=False, sources=sources
+        )
+    assert not (tmp_path / "out").exists()
+    sources = {"elevation": {"provider": "local", "path": "http://127.0.0.1:9/dem.tif"}}
+    monkeypatch.setenv("AUTOSEG_ALLOW_REMOTE_SOURCES", "1")
+    with pytest.raises(UntrustedInputError, match="local network"):
+        campaign_flow(
+            str(tiny_campaign), str(tmp_path / "out"), refiner="none", track=False, sources=sources
+        )
