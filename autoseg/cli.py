@@ -216,6 +216,12 @@ def _parse_options(items: list[str]) -> dict:
     return options
 
 
+def _export_formats() -> list[str]:
+    from autoseg.exports import FORMATS
+
+    return list(FORMATS)
+
+
 def _print_result(result: dict, out: Path) -> None:
     out = out.resolve()
     f = result["frames"]
@@ -433,6 +439,47 @@ def report(
     except (FileNotFoundError, ValueError) as exc:
         _user_error(exc)
     typer.echo(f"report written to {path} (open it in a browser; no server needed)")
+
+
+ExportFormat = StrEnum("ExportFormat", {name: name for name in _export_formats()})
+
+
+@app.command()
+@_user_errors
+def export(
+    out: Annotated[Path, typer.Argument(help="output folder of a campaign run (holds run.json)")],
+    format: Annotated[ExportFormat, typer.Option("--format", "-f", help="export format")],  # noqa: A002
+    dest: Annotated[Path, typer.Option("--dest", "-d", help="folder to create")],
+    campaign: Annotated[
+        Path | None, typer.Option(help="the campaign the run labelled (default: run.json's)")
+    ] = None,
+    ratios: Annotated[
+        str | None, typer.Option(help="train,val,test shares of the trajectories (0.7,0.15,0.15)")
+    ] = None,
+    split_file: Annotated[
+        list[str] | None,
+        typer.Option("--split-file", help="SPLIT=FILE: the split from files (repeatable)"),
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="replace an existing --dest")] = False,
+    option: Annotated[
+        list[str] | None, typer.Option("--option", help="format option KEY=VALUE (repeatable)")
+    ] = None,
+) -> None:
+    """Write a run's labels as COCO, Cityscapes, a split manifest, GeoJSON or Label Studio tasks."""
+    from autoseg.exports import export as run_export
+
+    options = _parse_options(option or [])
+    if campaign is not None:
+        options["campaign"] = campaign
+    if ratios is not None:
+        options["ratios"] = ratios
+    for item in split_file or []:
+        split, sep, path = item.partition("=")
+        if not sep or not split or not path:
+            _fail(f"--split-file {item!r}: write SPLIT=FILE, e.g. --split-file train=train.txt")
+        options.setdefault("split_files", {})[split] = path
+    path = run_export(format.value, out, dest, overwrite=overwrite, **options)
+    typer.echo(f"{format.value} export written to {path}")
 
 
 app.add_typer(import_app, name="import")  # autoseg import <kind> ... (autoseg/importers/cli.py)
