@@ -96,6 +96,44 @@ def px4(
 
 
 @app.command()
+def ardupilot(
+    log: Annotated[Path, typer.Argument(help="ArduPilot DataFlash log (.bin)")],
+    frames: Annotated[Path, typer.Option(help="folder of thermal frames (PNG/TIFF)")],
+    camera: Annotated[Path, typer.Option(help="YAML file with the campaign `camera:` block")],
+    out: Out,
+    frame_times: Annotated[
+        Path | None,
+        typer.Option(help="CSV frame,timestamp on the camera clock (else CAM/TRIG messages)"),
+    ] = None,
+    clock_offset: Annotated[
+        float, typer.Option(help="log time = frame time + this (seconds)")
+    ] = 0.0,
+    position: Annotated[str, typer.Option(help="auto | pos (EKF POS) | gps (GPS)")] = "auto",
+    name: Annotated[str | None, typer.Option(help="campaign name")] = None,
+    landcover: Landcover = None,
+    landcover_scheme: LandcoverScheme = "dynamic-world",
+    elevation: Elevation = None,
+) -> None:
+    """ArduPilot DataFlash .bin + frames folder -> campaign."""
+    from autoseg.importers import local_sources
+    from autoseg.importers.ardupilot import import_ardupilot
+
+    def build():  # noqa: ANN202
+        return import_ardupilot(
+            log,
+            frames,
+            _camera_block(camera),
+            frame_times=frame_times,
+            clock_offset_s=clock_offset,
+            position_source=position,
+            name=name,
+            sources=local_sources(landcover, elevation, landcover_scheme),
+        )
+
+    _run(build, out)
+
+
+@app.command()
 def cart(
     trajectory: Annotated[
         Path, typer.Argument(help="CART trajectory folder (aligned.csv, thermal16/, masks/)")
