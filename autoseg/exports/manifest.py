@@ -4,8 +4,8 @@ Splits are by *trajectory* (frames of one flight are strongly correlated, so a f
 straddles two splits), either
 
 * computed: trajectories are ordered by ``sha256("<seed>:<trajectory>")`` and dealt out by the
-  ratios (largest remainder), so the same run, ratios and seed always give the same split and
-  adding a trajectory moves no other one; or
+  ratios (largest remainder), so the same trajectories, ratios and seed always give the same
+  split; or
 * given by split files, one per split: each line names a trajectory (``t01``), a frame
   (``t01/000012``) or a CART frame path (``<site>/<trajectory>/<folder>/<frame>.png,...``: the
   first comma field, its last part the frame and the third last the trajectory). Frames named
