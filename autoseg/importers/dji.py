@@ -268,7 +268,7 @@ def import_dji(
         "time": timing,
         "camera": "calibration given" if camera else "nominal: EXIF FocalLength / pixel pitch",
         "not_recovered": [
-            "lens distortion (nominal camera)" if not camera else "",
+            *([] if camera else ["lens distortion (nominal camera)"]),
             "vehicle body attitude (FlightYaw/Pitch/RollDegree are not needed: gimbal angles)",
         ],
     }
