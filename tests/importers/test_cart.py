@@ -81,7 +81,7 @@ def test_real_split_selects_frames(tmp_path, kit):
     listed = Path(first.split(",")[0]).name
     names = [listed, "thermal-99999.tiff"]
     rows = ["# CART aligned.csv preamble", "# second line", "image,camLLA_lat,camLLA_lon,"]
-    rows[-1] += "camNED_qw,camNED_qx,camNED_qy,camNED_qz,camNED_D"
+    rows[-1] += "camNED_qw,camNED_qx,camNED_qy,camNED_qz,camNED_D,timestamp"
     for i, n in enumerate(names):
         cv2.imwrite(str(traj / "thermal16" / n), np.full((512, 640), 7000 + i, np.uint16))
         mask = np.full((512, 640), 9, np.uint8)
@@ -89,13 +89,17 @@ def test_real_split_selects_frames(tmp_path, kit):
         cv2.imwrite(
             str(traj / "masks" / n.replace("thermal-", "pair-").replace("tiff", "png")), mask
         )
-        rows.append(f"images/thermal/{n}, 38.2{i}, -84.89, 0.9, 0.0, 0.3, 0.3, -60.0")
+        rows.append(f"images/thermal/{n}, 38.2{i}, -84.89, 0.9, 0.0, 0.3, 0.3, -60.0, {30.0 * i}")
     (traj / "aligned.csv").write_text("\n".join(rows) + "\n")
     # two poses are needed: import both, then only the split's one (which then fails: 1 pose)
     c = import_cart(traj, CART / "thermal.yaml")
     assert len(c.trajectories[0].frames) == 2
     assert c.provenance["site"] == "kentucky_river" and c.provenance["rotate_180"] is False
     np.testing.assert_allclose(c.trajectories[0].alt, [222.0, 222.0])  # 160 - (-2) - (-60)
+    # frames 30 s apart, each at its own pose: none falls in a pose-log gap
+    camp = load_campaign(write_campaign(c, tmp_path / "both"))
+    assert [f.timestamp for f in camp.trajectories[0].frames] == [0.0, 30.0]
+    assert camp.trajectories[0].skipped == []
     c = import_cart(traj, CART / "thermal.yaml", split=split)
     assert [f.source.name for f in c.trajectories[0].frames] == [listed]
     with pytest.raises(ImportInputError, match="1 pose sample"):
