@@ -238,6 +238,60 @@ def test_cli_rerun_says_frames_were_reused_and_labels_carry_classes_json(
     assert used <= {c["id"] for c in table["classes"]}
 
 
+def test_cli_user_error_inside_the_flow_is_one_line(prefect_harness, tiny_campaign, tmp_path):
+    """Earth Engine without credentials fails inside the terrain task: one line, exit 2.
+
+    A subprocess, so that what Prefect's log handlers write to stderr is seen too; --debug is
+    the control (the same run shows the tracebacks).
+    """
+    import os
+    import subprocess
+    import sys
+
+    import yaml
+    from prefect.settings import PREFECT_API_URL
+
+    campaign = tmp_path / "campaign"
+    shutil.copytree(tiny_campaign, campaign)
+    config = yaml.safe_load((campaign / "campaign.yaml").read_text())
+    config["sources"]["landcover"] = {
+        "provider": "earth-engine",
+        "project": "no-such-project",
+        "service_account_key": str(tmp_path / "missing-key.json"),
+    }
+    (campaign / "campaign.yaml").write_text(yaml.safe_dump(config))
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("EE_SERVICE_ACCOUNT_KEY", "GOOGLE_APPLICATION_CREDENTIALS", "EE_PROJECT")
+    }
+    env.update(
+        PREFECT_API_URL=PREFECT_API_URL.value(),
+        AUTOSEG_HOME=str(tmp_path / "home"),
+        HOME=str(tmp_path),  # no stored ee / gcloud credentials
+    )
+
+    def run(*extra: str) -> subprocess.CompletedProcess:
+        argv = ["run", str(campaign), "-o", str(tmp_path / "out"), "--refiner", "none"]
+        return subprocess.run(
+            [sys.executable, "-m", "autoseg", *extra, *argv, "--no-mlflow"],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
+
+    res = run()
+    assert res.returncode == 2, res.stderr[-3000:]
+    lines = (res.stdout + res.stderr).replace("\r", "\n").splitlines()
+    errors = [line for line in lines if line.startswith("error: ")]
+    assert len(errors) == 1 and "missing-key.json" in errors[0], res.stderr[-3000:]
+    assert "Traceback" not in res.stderr and "Encountered exception" not in res.stderr
+    debug = run("--debug")  # the control: Prefect's own error records and the traceback show
+    assert debug.returncode == 1 and "Traceback" in debug.stderr, debug.stderr[-3000:]
+    assert "Encountered exception during execution" in debug.stderr, debug.stderr[-3000:]
+
+
 def test_cli_default_refiner_is_auto_and_says_what_it_chose(tiny_campaign, tmp_path, monkeypatch):
     from autoseg.cli import app
 
