@@ -22,6 +22,7 @@ FORMATS: dict[str, str] = {
     "coco": "autoseg.exports.coco:export_coco",
     "cityscapes": "autoseg.exports.cityscapes:export_cityscapes",
     "manifest": "autoseg.exports.manifest:export_manifest",
+    "geojson": "autoseg.exports.geojson:export_geojson",
 }
 
 
