@@ -289,7 +289,7 @@ def validate(
     from autoseg.campaign import load_campaign
     from autoseg.config import CampaignError
     from autoseg.preflight import check_local_rasters, check_refiner
-    from autoseg.site import area_of_interest, layer_grid, open_layer
+    from autoseg.site import area_of_interest, layer_grid, open_layer, read_layer
 
     try:
         camp = load_campaign(campaign)
@@ -298,6 +298,8 @@ def validate(
         for kind in ("landcover", "elevation"):
             cfg = getattr(camp.config.sources, kind)
             layer_grid(site, kind, cfg, open_layer(camp, kind, cfg))
+            if kind == "landcover" and cfg.provider == "local":
+                read_layer(camp, site, kind)  # values outside the scheme are an error
     except (CampaignError, ValueError) as exc:
         _user_error(exc)
     choice = None

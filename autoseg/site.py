@@ -185,6 +185,7 @@ def read_layer(campaign: Campaign, site: SiteFrame, kind: LayerKind) -> GeoRaste
     if kind == "landcover":
         if raster.scheme is None:
             raster.scheme = cfg.scheme
+        check_scheme_values(raster, f"land cover from {getattr(source, 'path', cfg.provider)}")
         valid = raster.data[0] != 255
         if not valid.any():
             raise CampaignError(
@@ -193,6 +194,31 @@ def read_layer(campaign: Campaign, site: SiteFrame, kind: LayerKind) -> GeoRaste
     elif kind == "elevation" and not np.isfinite(raster.data[0]).any():
         raise CampaignError(f"elevation from {cfg.provider} holds no valid pixel over the site")
     return raster
+
+
+def check_scheme_values(raster: GeoRaster, what: str) -> None:
+    """Refuse land cover holding values that are not class ids of its scheme (nor nodata 255).
+
+    Such values would become unknown pixels in every frame they cover, silently.
+
+    Raises:
+        CampaignError: naming each foreign value with its pixel count and share, and the fix.
+    """
+    if raster.scheme is None:
+        return
+    scheme = classes.scheme(str(raster.scheme))
+    values, counts = np.unique(raster.data[0], return_counts=True)
+    allowed = set(scheme.ids) | {255}
+    foreign = [(int(v), int(c)) for v, c in zip(values, counts, strict=True) if v not in allowed]
+    if foreign:
+        total = raster.data[0].size
+        listed = ", ".join(f"{v}: {c} px ({c / total:.1%})" for v, c in foreign[:12])
+        more = f" and {len(foreign) - 12} more" if len(foreign) > 12 else ""
+        raise CampaignError(
+            f"{what}: values {listed}{more} are not classes of scheme {scheme.name!r} (ids "
+            f"{list(scheme.ids)}); set the right `scheme:`, or declare the raster's nodata value "
+            "(gdal_edit.py -a_nodata N) if that is what they are"
+        )
 
 
 TERRAIN_FILES = ("landcover.tif", "elevation.tif", "terrain.json")

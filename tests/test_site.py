@@ -95,3 +95,39 @@ def test_site_request_carries_flight_date_and_path_but_no_window(tiny_campaign):
     frame = site.map_frame
     assert SiteFrame(frame, site.bounds, 1_717_200_000.0).flight_date == date(2024, 6, 1)
     assert SiteFrame(frame, site.bounds, 12.5).flight_date is None
+
+
+def test_land_cover_values_outside_the_scheme_are_named_with_counts(tiny_campaign, tmp_path):
+    """Issue 12: land cover with values outside its scheme made 78 % of pixels unknown, silently."""
+    import rasterio
+    from typer.testing import CliRunner
+
+    from autoseg.cli import app
+    from autoseg.site import read_layer
+
+    campaign = tmp_path / "c"
+    shutil.copytree(tiny_campaign, campaign)
+    path = campaign / "rasters/landcover_dw_10m.tif"
+    with rasterio.open(path) as ds:
+        data, profile = ds.read(), ds.profile
+    label = data.shape[0] - 1  # the Dynamic World layout: probabilities then `label`
+    band = data[label]
+    band[: band.shape[0] // 2] = 42  # the upper half: a value Dynamic World does not have
+    band[-3:, -3:] = 77
+    data[label] = band
+    with rasterio.open(path, "w", **profile) as ds:
+        ds.write(data)
+    camp = load_campaign(campaign)
+    site = area_of_interest(camp)
+    with pytest.raises(CampaignError) as err:
+        read_layer(camp, site, "landcover")
+    msg = str(err.value)
+    assert (
+        "values 42: " in msg
+        and ", 77: " in msg
+        and "are not classes of scheme 'dynamic-world'" in msg
+    )
+    share = float(msg.split("42: ")[1].split("(")[1].split("%")[0])
+    assert 20.0 < share < 80.0  # the upper half of the raster, clipped to the site grid
+    res = CliRunner().invoke(app, ["validate", str(campaign)])
+    assert res.exit_code == 2 and "are not classes of scheme 'dynamic-world'" in res.output
