@@ -32,6 +32,8 @@ import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from autoseg.errors import AutosegError
+
 ROOT = Path(__file__).resolve().parents[1]
 DEPLOY_SCRIPT = ROOT / "deployments" / "deploy.py"
 
@@ -113,7 +115,7 @@ def _bin(name: str) -> str:
     return str(candidate) if candidate.exists() else name
 
 
-class StackError(RuntimeError):
+class StackError(AutosegError, RuntimeError):
     """A part of the stack did not start; the message names the log to read."""
 
 

@@ -7,6 +7,7 @@ def test_every_user_error_class_of_the_library_has_the_one_base():
     from autoseg.config import CampaignError
     from autoseg.geo.datum import GeoidGridError
     from autoseg.refine.sam import SamCheckpointError
+    from autoseg.serve import StackError
     from autoseg.sources.earthengine import EarthEngineAuthError
     from autoseg.sources.local import RasterReadError
     from autoseg.sources.registry import SourceOptionsError
@@ -29,6 +30,7 @@ def test_every_user_error_class_of_the_library_has_the_one_base():
         PermanentAcquisitionError,
         TransientAcquisitionError,
         UserInputError,
+        StackError,
     ]
     for cls in classes:
         assert issubclass(cls, AutosegError), cls
