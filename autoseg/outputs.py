@@ -15,6 +15,7 @@ import io
 import json
 import math
 import os
+import re
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -72,6 +73,33 @@ def atomic_write(path: str | Path, mode: str = "wb", *, fsync: bool = False) -> 
         except FileNotFoundError:
             pass
         raise
+
+
+#: the name :func:`atomic_write` gives its temporary files (``tempfile.mkstemp``'s 8 characters)
+_TEMPORARY = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
+
+
+def remove_stale_temporaries(folder: str | Path) -> list[Path]:
+    """Delete the temporaries :func:`atomic_write` left under ``folder`` (a killed writer's).
+
+    Call it only while no writer can be working in ``folder`` (a run holding the output folder's
+    lock, :class:`autoseg.safety.OutputLock`): every such file is then stale. Other files,
+    hidden or not, are left alone.
+
+    Returns:
+        The files removed.
+    """
+    removed = []
+    for root, _dirs, files in os.walk(folder):
+        for name in files:
+            if _TEMPORARY.match(name):
+                path = Path(root) / name
+                try:
+                    path.unlink()
+                except FileNotFoundError:
+                    continue
+                removed.append(path)
+    return sorted(removed)
 
 
 def write_bytes(path: str | Path, data: bytes) -> None:

@@ -26,7 +26,7 @@ from pydantic import Field
 from autoseg.campaign import Campaign, campaign_root, manifest_hash
 from autoseg.config import CampaignConfig, with_source_overrides
 from autoseg.layout import OutputLayout
-from autoseg.outputs import write_json
+from autoseg.outputs import remove_stale_temporaries, write_json
 from autoseg.pipeline import LabelSettings
 from autoseg.preflight import check_local_rasters, check_refiner
 from autoseg.refine.registry import refiner_choices, resolve_refiner
@@ -150,6 +150,8 @@ def campaign_flow(
     if deployment.id is not None:  # inbox / REST / UI runs: the campaign is untrusted
         check_untrusted_campaign(camp.root, config, SourcePolicy.from_env())
     with OutputLock(out_dir, purpose=f"label-campaign {campaign_dir}"):  # one run per folder
+        for stale in remove_stale_temporaries(out_dir):  # a killed run's; no writer is left
+            logger.info("removed stale temporary %s", stale)
         return _label_campaign(
             logger=logger,
             campaign_dir=campaign_dir,

@@ -192,3 +192,34 @@ def test_grey_png_round_trip_and_frame_completeness(tmp_path):
     assert layout.frame_complete("t", "f")
     layout.confidence("t", "f").unlink()
     assert not layout.frame_complete("t", "f")  # a frame without its confidence map is redone
+
+
+def test_stale_temporaries_of_a_killed_writer_are_removed(tmp_path):
+    """Issue 12: a kill -9 during atomic_write left `.<name>.<rand>.tmp` that no rerun removed."""
+    import signal
+    import subprocess
+    import sys
+
+    from autoseg.outputs import remove_stale_temporaries
+
+    writer = (
+        "import sys, time\n"
+        "from autoseg.outputs import atomic_write\n"
+        "with atomic_write(sys.argv[1]) as fh:\n"
+        "    fh.write(b'half'); fh.flush(); print('writing', flush=True); time.sleep(60)\n"
+    )
+    target = tmp_path / "t01" / "overlays" / "f0001.png"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", writer, str(target)], stdout=subprocess.PIPE, text=True
+    )
+    assert proc.stdout.readline().strip() == "writing"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    left = list(target.parent.iterdir())
+    assert len(left) == 1 and left[0].name.startswith(".f0001.png.") and not target.exists()
+    keep = [tmp_path / ".autoseg.lock.json", tmp_path / "t01" / ".notes.tmp", tmp_path / "a.tmp"]
+    for path in keep:
+        path.write_text("x")
+    assert remove_stale_temporaries(tmp_path) == left
+    assert not any(target.parent.iterdir()) and all(p.exists() for p in keep)
+    assert remove_stale_temporaries(tmp_path) == []

@@ -65,9 +65,13 @@ def test_flow_refuses_a_locked_out_naming_the_holder(harness, tiny_campaign, tmp
     )
     try:
         assert proc.stdout.readline().strip() == "held"
+        theirs = out / "t01" / "overlays" / ".f0.png.abcd1234.tmp"  # the holder may be writing it
+        theirs.parent.mkdir(parents=True)
+        theirs.write_bytes(b"")
         with pytest.raises(OutputLockedError, match=f"pid {proc.pid} .*the other run"):
             campaign_flow(str(tiny_campaign), str(out), refiner="none", track=False)
         assert not (out / "run.json").exists() and not (out / "metrics.json").exists()
+        assert theirs.exists()
     finally:
         proc.kill()
         proc.wait()
@@ -137,12 +141,16 @@ def test_signed_urls_and_env_credentials_are_never_recorded(
     for key, value in ENV_SECRETS.items():
         monkeypatch.setenv(key, value)
     out = tmp_path / "out"
+    stale = out / "t01_along_river" / "overlays" / ".frame_0001.png.k3j_9x2a.tmp"  # a kill -9's
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"")
     try:
         result = campaign_flow(str(campaign), str(out), refiner="none", batch_size=4)
     finally:
         server.kill()
         server.wait()
     assert result["frames"]["failed"] == 0 and result["frames"]["done"] == 4
+    assert not stale.exists() and not list(out.rglob("*.tmp"))  # removed under the lock
     secrets = ["SECRETSIGNATURE", "hunter2pw", *ENV_SECRETS.values()]
     run = json.loads((out / "run.json").read_text())
     assert run["config"]["sources"]["elevation"]["path"] == (
