@@ -484,6 +484,23 @@ def export(
     typer.echo(f"{format.value} export written to {path}")
 
 
+@app.command("import-annotations")
+@_user_errors
+def import_annotations(
+    annotations: Annotated[Path, typer.Argument(help="Label Studio JSON export of the tasks")],
+    campaign: Annotated[Path, typer.Option(help="campaign folder to write ground truth into")],
+    class_set: Annotated[
+        str | None, typer.Option(help="class set of the annotations (default: the tasks')")
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="replace existing ground truth")] = False,
+) -> None:
+    """Write corrected Label Studio annotations as the campaign's ground truth labels."""
+    from autoseg.exports.labelstudio import import_label_studio
+
+    paths = import_label_studio(annotations, campaign, class_set=class_set, overwrite=overwrite)
+    typer.echo(f"{len(paths)} ground truth label images written under {campaign}/trajectories")
+
+
 app.add_typer(import_app, name="import")  # autoseg import <kind> ... (autoseg/importers/cli.py)
 
 

@@ -29,10 +29,15 @@ $PIP install -q --upgrade pip wheel setuptools
 $VENV/bin/python -c "import torch, torchvision" 2>/dev/null || $PIP install -q torch==2.14.1 torchvision==0.29.1
 $PIP install -q -r requirements.txt
 $PIP install -q --no-deps pyrender==0.1.45
+# label-studio-sdk (the Label Studio export's brush RLE and config parser) pins
+# opencv-python-headless<4.13, which would take numpy back to 2.2: installed without its
+# dependencies, which requirements.txt lists (all but that opencv pin).
+$PIP install -q --no-deps label-studio-sdk==2.1.2
 $PIP install -q --no-deps -e .
-# pip check: pyrender's PyOpenGL pin is the one expected complaint; anything else fails.
+# pip check: pyrender's PyOpenGL pin and label-studio-sdk's opencv pin are the expected
+# complaints; anything else fails.
 if ! out=$($PIP check 2>&1); then
-  other=$(echo "$out" | grep -v -i "pyrender" || true)
+  other=$(echo "$out" | grep -v -i "pyrender" | grep -v -i "^label-studio-sdk .*opencv-python-headless" || true)
   if [ -n "$other" ]; then echo "$out"; exit 1; fi
 fi
 echo "$want" > "$stamp"

@@ -23,6 +23,7 @@ FORMATS: dict[str, str] = {
     "cityscapes": "autoseg.exports.cityscapes:export_cityscapes",
     "manifest": "autoseg.exports.manifest:export_manifest",
     "geojson": "autoseg.exports.geojson:export_geojson",
+    "label-studio": "autoseg.exports.labelstudio:export_label_studio",
 }
 
 
