@@ -80,6 +80,17 @@ class StackConfig:
         return f"http://{self.host}:{self.prefect_port}"
 
     @property
+    def ui_origins(self) -> list[str]:
+        """Origins the Prefect API accepts cross-origin requests from: its own UI's."""
+        origins = [self.prefect_url]
+        if self.host in ("127.0.0.1", "localhost"):
+            origins += [
+                f"http://localhost:{self.prefect_port}",
+                f"http://127.0.0.1:{self.prefect_port}",
+            ]
+        return list(dict.fromkeys(origins))
+
+    @property
     def prefect_api_url(self) -> str:
         """The Prefect REST API (``PREFECT_API_URL``)."""
         return f"{self.prefect_url}/api"
@@ -149,6 +160,9 @@ class Stack:
                 "PREFECT_SERVER_API_PORT": str(c.prefect_port),
                 "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
                 "PREFECT_SERVER_UI_SHOW_PROMOTIONAL_CONTENT": "false",
+                # the API answers its own UI only: no other site's page may start runs
+                "PREFECT_SERVER_API_CORS_ALLOWED_ORIGINS": ",".join(c.ui_origins),
+                "PREFECT_SERVER_API_CSRF_PROTECTION_ENABLED": "true",
                 "AUTOSEG_PREFECT_UI_URL": c.prefect_url,
                 "MLFLOW_TRACKING_URI": c.mlflow_url,
                 **({"AUTOSEG_DASHBOARD_URL": c.dashboard_url} if c.dashboard else {}),

@@ -34,6 +34,12 @@ CHROMIUM_ARGS = [
 ]
 
 
+def _csrf(api: str) -> dict[str, str]:
+    """Headers for a write to the Prefect API of ``autoseg serve`` (CSRF protection on)."""
+    token = httpx.get(f"{api}/csrf-token", params={"client": "ops-test"}, timeout=10).json()
+    return {"Prefect-Csrf-Token": token["token"], "Prefect-Csrf-Client": "ops-test"}
+
+
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
     home = tmp_path_factory.mktemp("ops-home")
@@ -90,7 +96,12 @@ def ui_run(stack, tiny_campaign, tmp_path_factory):
             "class_set": "cm6",
         },
     }
-    r = httpx.post(f"{api}/deployments/{deployment['id']}/create_flow_run", json=body, timeout=10)
+    r = httpx.post(
+        f"{api}/deployments/{deployment['id']}/create_flow_run",
+        json=body,
+        headers=_csrf(api),
+        timeout=10,
+    )
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
     deadline = time.monotonic() + 600
@@ -150,6 +161,7 @@ def test_outputs_metrics_and_artifacts(stack, ui_run):
     arts = httpx.post(
         f"{stack.config.prefect_api_url}/artifacts/filter",
         json={"artifacts": {"flow_run_id": {"any_": [run_id]}}},
+        headers=_csrf(stack.config.prefect_api_url),
         timeout=10,
     ).json()
     kinds = {a["key"]: a for a in arts}
