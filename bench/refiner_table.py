@@ -59,6 +59,7 @@ def main() -> None:
     parser.add_argument("--sets", default="cm6,cm5,cm3")
     parser.add_argument("--max-frames", type=int, default=0, help="per trajectory, 0 = all")
     parser.add_argument("--no-confidence", action="store_true")
+    parser.add_argument("--iou-of", help="also print this class's IoU per trajectory (1st set)")
     parser.add_argument(
         "--band-sigmas",
         type=float,
@@ -167,6 +168,16 @@ def main() -> None:
             )
             cells.append(f"{s['dataset_miou']:.3f} / {s['trajectory_averaged_miou']:.3f}")
         print(f"| {r} | " + " | ".join(cells) + " |")
+    if args.iou_of:
+        cs = sets[0]
+        print(
+            f"\n| {args.iou_of} IoU ({cs}) | " + " | ".join(t.id for t in camp.trajectories) + " |"
+        )
+        print("|---|" + "---:|" * len(camp.trajectories))
+        k = classes.scheme(cs).names.index(args.iou_of)
+        for r in rows:
+            ious = [acc[(r, cs, t.id)].iou_per_class()[k] for t in camp.trajectories]
+            print(f"| {r} | " + " | ".join(f"{v:.3f}" for v in ious) + " |")
     if not args.no_confidence:
         print(
             "\n| confidence of (guarded) | "
