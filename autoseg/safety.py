@@ -142,6 +142,8 @@ class OutputLock:
         self.purpose = purpose
         self.timeout = timeout
         self._lock = FileLock(str(self.out / LOCK_NAME), timeout=timeout)
+        #: the record of a holder that died holding the lock (kill -9), found on acquiring it
+        self.previous: dict[str, Any] | None = None
 
     @property
     def holder_path(self) -> Path:
@@ -163,6 +165,7 @@ class OutputLock:
             self._lock.acquire()
         except Timeout:
             raise OutputLockedError(self._refusal()) from None
+        self.previous = self.holder()  # a clean release removes it: its holder died
         record = {
             "pid": os.getpid(),
             "host": socket.gethostname(),
@@ -173,6 +176,15 @@ class OutputLock:
 
         write_json(self.holder_path, record)
         return self
+
+    def annotate(self, **fields: Any) -> None:
+        """Add ``fields`` (e.g. the run's MLflow id) to the holder record, for a later run.
+
+        A run that finds :attr:`previous` can then close what the dead holder left open.
+        """
+        from autoseg.outputs import write_json
+
+        write_json(self.holder_path, {**(self.holder() or {}), **fields})
 
     def _refusal(self) -> str:
         holder = self.holder()

@@ -20,6 +20,7 @@ from typing import Annotated, Any, Literal
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
 from prefect.runtime import deployment
+from prefect.runtime import flow_run as prefect_flow_run
 from prefect.task_runners import ThreadPoolTaskRunner
 from pydantic import Field
 
@@ -149,10 +150,13 @@ def campaign_flow(
     check_output_location(out_dir, input_paths(camp.root, config))  # never into an input
     if deployment.id is not None:  # inbox / REST / UI runs: the campaign is untrusted
         check_untrusted_campaign(camp.root, config, SourcePolicy.from_env())
-    with OutputLock(out_dir, purpose=f"label-campaign {campaign_dir}"):  # one run per folder
+    with OutputLock(out_dir, purpose=f"label-campaign {campaign_dir}") as lock:  # one run per OUT
         for stale in remove_stale_temporaries(out_dir):  # a killed run's; no writer is left
             logger.info("removed stale temporary %s", stale)
+        _close_dead_run(lock.previous, logger)
+        lock.annotate(prefect_flow_run_id=str(prefect_flow_run.id or ""))
         return _label_campaign(
+            lock=lock,
             logger=logger,
             campaign_dir=campaign_dir,
             out_dir=out_dir,
@@ -171,8 +175,48 @@ def campaign_flow(
         )
 
 
+def _close_dead_run(previous: dict | None, logger: Any) -> None:
+    """Mark the records of a run killed while holding OUT (kill -9) failed / crashed."""
+    if not previous:
+        return
+    run_id = previous.get("mlflow_run_id")
+    if run_id:
+        try:
+            client = tracking.client()
+            dead = client.get_run(run_id)
+            children = client.search_runs(
+                [dead.info.experiment_id],
+                filter_string=f"tags.mlflow.parentRunId = '{run_id}' and "
+                "attributes.status = 'RUNNING'",
+            )
+            for run in [*children, dead]:
+                if run.info.status == "RUNNING":
+                    tracking.end_run(run.info.run_id, "FAILED")
+            logger.warning("marked MLflow run %s of dead pid %s failed", run_id, previous["pid"])
+        except Exception as exc:  # another tracking server, a deleted run: say so, go on
+            logger.warning("could not close MLflow run %s of a dead run: %s", run_id, exc)
+    flow_run_id = previous.get("prefect_flow_run_id")
+    if flow_run_id:
+        try:
+            from prefect.client.orchestration import get_client
+            from prefect.states import Crashed
+
+            with get_client(sync_client=True) as client:
+                state = client.read_flow_run(flow_run_id).state
+                if state is not None and not state.is_final():
+                    client.set_flow_run_state(
+                        flow_run_id,
+                        Crashed(message=f"killed (pid {previous['pid']}) while writing its output"),
+                        force=True,
+                    )
+                    logger.warning("marked Prefect flow run %s crashed", flow_run_id)
+        except Exception as exc:  # another Prefect API: say so, go on
+            logger.warning("could not close Prefect flow run %s: %s", flow_run_id, exc)
+
+
 def _label_campaign(
     *,
+    lock: OutputLock,
     logger: Any,
     campaign_dir: str,
     out_dir: Path,
@@ -246,6 +290,7 @@ def _label_campaign(
                 out=str(out_dir),
             ),
         )
+        lock.annotate(mlflow_run_id=parent)  # a rerun after kill -9 marks it failed
 
     if dask_address:
         from prefect_dask import DaskTaskRunner

@@ -141,6 +141,9 @@ def test_kill_9_leaves_no_stale_lock(tmp_path):
     with OutputLock(out, purpose="rerun") as lock:  # the kernel released its lock
         holder = lock.holder()
         assert holder["pid"] == os.getpid() and holder["purpose"] == "rerun"
+        assert lock.previous["pid"] == proc.pid  # the dead holder, for closing its records
+        lock.annotate(mlflow_run_id="abc")
+        assert lock.holder()["mlflow_run_id"] == "abc" and lock.holder()["pid"] == os.getpid()
     assert not (out / HOLDER_NAME).exists()
 
 

@@ -192,3 +192,52 @@ def test_deployment_runs_treat_the_campaign_as_untrusted(
         campaign_flow(
             str(tiny_campaign), str(tmp_path / "out"), refiner="none", track=False, sources=sources
         )
+
+
+def test_a_rerun_after_kill_9_closes_the_dead_runs_records(
+    harness, tiny_campaign, tmp_path, monkeypatch
+):
+    """Issue 12: killed runs stayed RUNNING forever in MLflow and Prefect."""
+    import os
+    import signal
+    import socket
+
+    from prefect import flow
+    from prefect.client.orchestration import get_client
+    from prefect.states import Running
+
+    from autoseg.outputs import write_json
+    from autoseg.safety import HOLDER_NAME
+    from flows.campaign import campaign_flow
+    from tasks import tracking
+
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    # the dead run: an MLflow parent with a nested trajectory run, a Prefect flow run, all RUNNING
+    parent = tracking.start_run("victims", "killed", tags={"autoseg.level": "campaign"})
+    child = tracking.start_run("victims", "t01", parent_run_id=parent)
+
+    @flow(name="killed-campaign")
+    def killed() -> None:
+        pass
+
+    with get_client(sync_client=True) as client:
+        flow_run_id = str(client.create_flow_run(killed, state=Running()).id)
+    victim = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    os.kill(victim.pid, signal.SIGKILL)
+    victim.wait()
+    out = tmp_path / "out"
+    out.mkdir()
+    record = {"pid": victim.pid, "host": socket.gethostname(), "started": "2026-12-15T09:00:00"}
+    record.update(mlflow_run_id=parent, prefect_flow_run_id=flow_run_id)
+    write_json(out / HOLDER_NAME, record)  # what the killed run left (the kernel freed the lock)
+
+    result = campaign_flow(str(tiny_campaign), str(out), refiner="none", batch_size=4)
+    assert result["frames"]["done"] == 4
+    c = tracking.client()
+    assert c.get_run(parent).info.status == "FAILED" and c.get_run(child).info.status == "FAILED"
+    assert c.get_run(result["mlflow_run_id"]).info.status == "FINISHED"
+    with get_client(sync_client=True) as client:
+        state = client.read_flow_run(flow_run_id).state
+    assert state.type.value == "CRASHED" and f"pid {victim.pid}" in state.message
+    assert not (out / HOLDER_NAME).exists()  # released cleanly this time
