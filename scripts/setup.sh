@@ -17,6 +17,23 @@ if [ -n "$missing" ]; then
   apt-get install -y -qq --no-install-recommends $missing >/dev/null
 fi
 
+# Optional: a Label Studio server for tests/exports/test_labelstudio_server.py, in its own
+# environment (the label-studio package pins Django and friends). AUTOSEG_LABEL_STUDIO=0 skips
+# it; a failed install is reported and leaves no environment (that test then skips, saying so).
+LS_VENV=.venv-labelstudio
+LS_VERSION=1.23.2
+if [ "${AUTOSEG_LABEL_STUDIO:-1}" != 0 ] && ! grep -qx "$LS_VERSION" "$LS_VENV/.installed" 2>/dev/null; then
+  echo "[setup] Label Studio $LS_VERSION into $LS_VENV (optional)"
+  rm -rf "$LS_VENV"
+  if python3 -m venv "$LS_VENV" && echo '*' > "$LS_VENV/.gitignore" \
+    && "$LS_VENV/bin/python" -m pip install -q --disable-pip-version-check "label-studio==$LS_VERSION"; then
+    echo "$LS_VERSION" > "$LS_VENV/.installed"
+  else
+    echo "[setup] WARNING: Label Studio did not install; its server test will be skipped" >&2
+    rm -rf "$LS_VENV"
+  fi
+fi
+
 stamp="$VENV/.autoseg-installed"
 want=$(cat requirements.txt pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from label_studio_sdk.converter import brush
 
 from autoseg import classes
 from autoseg.campaign import load_campaign
@@ -46,3 +47,50 @@ def tiny_run(tiny_campaign, tmp_path_factory):
     """``(out_dir, {"<trajectory>/<stem>": labels})`` of the tiny campaign."""
     out = tmp_path_factory.mktemp("tiny-run") / "out"
     return out, write_run(out, tiny_campaign)
+
+
+def annotated(tasks: list[dict], changes: dict[str, tuple[slice, slice, str]]) -> list[dict]:
+    """What Label Studio's JSON export gives after an annotator accepted the predictions and
+    repainted a rectangle of some frames with another class (``changes``: key -> rectangle, class).
+    """
+    out = []
+    for i, task in enumerate(tasks):
+        result = [dict(r, origin="manual") for r in task["predictions"][0]["result"]]
+        key = f"{task['data']['autoseg_trajectory']}/{task['data']['autoseg_stem']}"
+        if key in changes:
+            rows, cols, name = changes[key]
+            h, w = result[0]["original_height"], result[0]["original_width"]
+            stroke = np.zeros((h, w), np.uint8)
+            stroke[rows, cols] = 255
+            result.append(
+                {
+                    "id": "stroke",
+                    "from_name": "label",
+                    "to_name": "image",
+                    "type": "brushlabels",
+                    "original_width": w,
+                    "original_height": h,
+                    "value": {
+                        "format": "rle",
+                        "rle": brush.mask2rle(stroke),
+                        "brushlabels": [name],
+                    },
+                }
+            )
+        out.append(
+            {
+                "id": i + 1,
+                "data": task["data"],
+                "annotations": [
+                    {"id": 10 + i, "result": [], "was_cancelled": True, "updated_at": "2027"},
+                    {"id": 20 + i, "result": result, "was_cancelled": False, "updated_at": "2026"},
+                ],
+            }
+        )
+    return out
+
+
+@pytest.fixture
+def as_annotated():
+    """:func:`annotated`: Label Studio's JSON export after an annotator's corrections."""
+    return annotated

@@ -27,47 +27,6 @@ from autoseg.outputs import read_label_png
 CM6 = classes.scheme("cm6")
 
 
-def as_annotated(tasks: list[dict], changes: dict[str, tuple[slice, slice, str]]) -> list[dict]:
-    """What Label Studio's JSON export gives after an annotator accepted the predictions and
-    repainted a rectangle of some frames with another class (``changes``: key -> rectangle, class).
-    """
-    out = []
-    for i, task in enumerate(tasks):
-        result = [dict(r, origin="manual") for r in task["predictions"][0]["result"]]
-        key = f"{task['data']['autoseg_trajectory']}/{task['data']['autoseg_stem']}"
-        if key in changes:
-            rows, cols, name = changes[key]
-            h, w = result[0]["original_height"], result[0]["original_width"]
-            stroke = np.zeros((h, w), np.uint8)
-            stroke[rows, cols] = 255
-            result.append(
-                {
-                    "id": "stroke",
-                    "from_name": "label",
-                    "to_name": "image",
-                    "type": "brushlabels",
-                    "original_width": w,
-                    "original_height": h,
-                    "value": {
-                        "format": "rle",
-                        "rle": brush.mask2rle(stroke),
-                        "brushlabels": [name],
-                    },
-                }
-            )
-        out.append(
-            {
-                "id": i + 1,
-                "data": task["data"],
-                "annotations": [
-                    {"id": 10 + i, "result": [], "was_cancelled": True, "updated_at": "2027"},
-                    {"id": 20 + i, "result": result, "was_cancelled": False, "updated_at": "2026"},
-                ],
-            }
-        )
-    return out
-
-
 def test_labeling_config_parses_with_the_sdk():
     li = LabelInterface(labeling_config(CM6))
     control = li.get_control("label")
@@ -106,7 +65,9 @@ def test_embedded_images_are_data_urls(tiny_run, tmp_path):
     assert task["data"]["image"].startswith("data:image/png;base64,")
 
 
-def test_corrected_annotations_come_back_as_ground_truth(tiny_run, tiny_campaign, tmp_path):
+def test_corrected_annotations_come_back_as_ground_truth(
+    tiny_run, tiny_campaign, tmp_path, as_annotated
+):
     out, written = tiny_run
     campaign = shutil.copytree(tiny_campaign, tmp_path / "campaign")
     dest = export_label_studio(out, tmp_path / "ls")
@@ -136,7 +97,9 @@ def test_corrected_annotations_come_back_as_ground_truth(tiny_run, tiny_campaign
     assert int((read_label_png(truth[first]) != written[first]).sum()) > 1000
 
 
-def test_import_refuses_a_class_set_the_campaign_does_not_score(tiny_run, tiny_campaign, tmp_path):
+def test_import_refuses_a_class_set_the_campaign_does_not_score(
+    tiny_run, tiny_campaign, tmp_path, as_annotated
+):
     out, _ = tiny_run
     campaign = shutil.copytree(tiny_campaign, tmp_path / "campaign")
     tasks = json.loads((export_label_studio(out, tmp_path / "ls") / "tasks.json").read_text())
@@ -148,7 +111,7 @@ def test_import_refuses_a_class_set_the_campaign_does_not_score(tiny_run, tiny_c
         import_label_studio(annotated, campaign, overwrite=True)
 
 
-def test_cli_import_annotations(tiny_run, tiny_campaign, tmp_path):
+def test_cli_import_annotations(tiny_run, tiny_campaign, tmp_path, as_annotated):
     from typer.testing import CliRunner
 
     from autoseg.cli import app
