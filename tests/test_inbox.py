@@ -31,7 +31,8 @@ def write_campaign(
     """A campaign folder that `load_campaign` accepts (frame files are placeholders)."""
     traj = root / "trajectories" / "t1"
     (traj / "frames").mkdir(parents=True, exist_ok=True)
-    (root / "campaign.yaml").write_text(GOOD)
+    # POSES has two samples 10 s apart: allow interpolating across that (poses.max_gap_s)
+    (root / "campaign.yaml").write_text(GOOD.replace("poses:\n", "poses:\n  max_gap_s: 10\n"))
     (traj / "poses.csv").write_text(poses)
     (traj / "frames.csv").write_text(
         "frame,timestamp\n" + "".join(f"frames/f{i:03d}.png,{1.0 + i}\n" for i in range(frames))
