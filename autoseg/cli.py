@@ -176,6 +176,7 @@ def run(
     from flows.campaign import campaign_flow
     from tasks.runtime import Progress
 
+    _embedded_prefect_dies_with_us()
     total = camp.frame_count + sum(len(t.skipped) for t in camp.trajectories)
     with (
         tqdm(total=total, unit="frame", desc=camp.config.name, file=sys.stderr) as bar,
@@ -201,6 +202,27 @@ def run(
         finally:
             Progress.install(None)
     _print_result(result, out)
+
+
+def _embedded_prefect_dies_with_us() -> None:
+    """Start Prefect's embedded server now, watched so that it stops when this process dies.
+
+    Without ``PREFECT_API_URL`` Prefect starts a server subprocess on first use; a ``kill -9``
+    of ``autoseg run`` used to leave it listening. Started here (the same singleton the flow
+    then uses) it gets a watcher (:func:`autoseg.serve.stop_with_parent`).
+    """
+    from prefect.settings import PREFECT_API_URL, PREFECT_SERVER_EPHEMERAL_ENABLED
+
+    if PREFECT_API_URL.value() or not PREFECT_SERVER_EPHEMERAL_ENABLED.value():
+        return
+    from prefect.server.api.server import SubprocessASGIServer
+
+    from autoseg.serve import stop_with_parent
+
+    server = SubprocessASGIServer()
+    server.start()
+    if server.server_process is not None:
+        stop_with_parent(server.server_process.pid)
 
 
 def _parse_options(items: list[str]) -> dict:

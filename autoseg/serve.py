@@ -419,3 +419,50 @@ def serve(config: StackConfig, echo=print) -> None:  # noqa: ANN001 (a print-lik
         for s, h in previous.items():
             signal.signal(s, h)
         echo("stopped.")
+
+
+_REAPER = """
+import os, signal, sys, time
+parent, child = int(sys.argv[1]), int(sys.argv[2])
+
+def alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+while alive(parent) and alive(child):
+    time.sleep(0.5)
+if alive(child):
+    os.kill(child, signal.SIGTERM)
+    for _ in range(20):
+        time.sleep(0.25)
+        if not alive(child):
+            break
+    else:
+        os.kill(child, signal.SIGKILL)
+"""
+
+
+def stop_with_parent(child_pid: int, parent_pid: int | None = None) -> subprocess.Popen:
+    """Stop ``child_pid`` (SIGTERM, then SIGKILL after 5 s) when ``parent_pid`` dies.
+
+    For a server a process starts and must not outlive it even when it is killed with
+    ``kill -9`` (no handler of the parent runs then): e.g. the embedded Prefect server of
+    ``autoseg run``. A small watcher process (its own session, so a Ctrl-C to the parent's group
+    does not stop it first) polls both every 0.5 s and exits with either.
+
+    Returns:
+        The watcher process.
+    """
+    parent = os.getpid() if parent_pid is None else parent_pid
+    return subprocess.Popen(
+        [sys.executable, "-c", _REAPER, str(parent), str(child_pid)],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )

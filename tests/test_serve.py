@@ -7,6 +7,7 @@ import subprocess
 import time
 import urllib.error
 import urllib.request
+from pathlib import Path
 
 import pytest
 
@@ -99,3 +100,75 @@ def test_post_without_a_csrf_token_is_refused(api):
     }
     status, _, _ = _request(url, "POST", headers, body)
     assert status == 200
+
+
+def _alive(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    status = (
+        Path(f"/proc/{pid}/stat").read_text().split()[2] if Path(f"/proc/{pid}").exists() else "X"
+    )
+    return status != "Z"  # a zombie waiting for its parent is dead
+
+
+def test_a_watched_child_stops_when_its_parent_is_killed(tmp_path):
+    import os
+    import signal
+    import sys
+
+    parent = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import subprocess, sys, time\n"
+            "from autoseg.serve import stop_with_parent\n"
+            "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(300)'])\n"
+            "stop_with_parent(child.pid)\n"
+            "print(child.pid, flush=True)\n"
+            "time.sleep(300)\n",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    child = int(parent.stdout.readline())
+    assert _alive(child)
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait()
+    deadline = time.monotonic() + 10
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _alive(child), "the child outlived its killed parent"
+
+
+def test_kill_9_of_autoseg_run_stops_its_embedded_prefect_server(tiny_campaign, tmp_path):
+    """Issue 12: the embedded Prefect server of a killed `autoseg run` kept listening."""
+    import os
+    import signal
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "PREFECT_API_URL"}
+    env["PREFECT_HOME"] = str(tmp_path / "prefect")
+    cmd = [sys.executable, "-m", "autoseg", "run", str(tiny_campaign), "--out", str(tmp_path / "o")]
+    cli = subprocess.Popen([*cmd, "--no-mlflow", "--refiner", "none"], env=env)
+    server = watcher = None
+    deadline = time.monotonic() + 120
+    while watcher is None and time.monotonic() < deadline and cli.poll() is None:
+        children = Path(f"/proc/{cli.pid}/task/{cli.pid}/children").read_text().split()
+        for pid in children:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+            if b"uvicorn" in cmdline and b"prefect.server" in cmdline:
+                server = int(pid)
+            if b"alive(parent)" in cmdline:  # the watcher: the server has started
+                watcher = int(pid)
+        time.sleep(0.2)
+    assert server is not None and watcher is not None, "no watched embedded Prefect server seen"
+    os.kill(cli.pid, signal.SIGKILL)
+    cli.wait()
+    deadline = time.monotonic() + 15
+    while _alive(server) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _alive(server), "the embedded Prefect server outlived autoseg run"
