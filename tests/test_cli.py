@@ -26,6 +26,7 @@ def test_run_help_lists_the_options():
         "--batch-size",
         "--dask",
         "--option",
+        "--ignore-below",
     ):
         assert flag in res.output
 
