@@ -21,6 +21,18 @@ from tests.test_report import artifacts_dir
 pytestmark = pytest.mark.slow
 
 
+def _drain_prefect_workers() -> None:
+    """Send this process's queued Prefect logs and events now, as prefect_test_harness does."""
+    from prefect.events.worker import EventsWorker
+    from prefect.logging.handlers import APILogWorker
+
+    try:
+        APILogWorker.instance().drain()
+    except RuntimeError:  # not started
+        pass
+    EventsWorker.drain_all()
+
+
 @pytest.fixture(scope="module")
 def reviewed(small_campaign, tmp_path_factory):
     """The stack, and two campaign runs of one campaign (refiners none and slic)."""
@@ -54,6 +66,7 @@ def reviewed(small_campaign, tmp_path_factory):
                     refiner=refiner,
                     batch_size=6,
                 )
+            _drain_prefect_workers()  # while the server is up (else the process hangs at exit)
         yield stack, results
     finally:
         mp.undo()
