@@ -19,7 +19,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from autoseg.config import DEFAULT_MAX_POSE_GAP_S, CampaignConfig, CampaignError, load_config
+from autoseg.config import (
+    DEFAULT_MAX_POSE_GAP_S,
+    CampaignConfig,
+    CampaignError,
+    load_config,
+    read_text,
+)
 from autoseg.geo.datum import DEFAULT_GEOID_GRID, GeoidGrid, GeoidGridError
 from autoseg.geo.rotations import UNIT_TOLERANCE, slerp
 
@@ -83,15 +89,7 @@ def _read_csv(path: Path, columns: tuple[str, ...], fix: str) -> pd.DataFrame:
     """The CSV's rows; ``df.attrs["lines"]`` holds each row's file line (blank lines skipped)."""
     if not path.exists():
         raise CampaignError(f"{path} is missing; {fix}")
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise CampaignError(
-            f"{path}:{line}: not UTF-8 text (byte {raw[exc.start]:#04x} at offset {exc.start}); "
-            "save the file as UTF-8"
-        ) from None
+    text = read_text(path)
     kept = [(n, ln) for n, ln in enumerate(text.splitlines(), start=1) if ln.strip()]
     try:
         df = pd.read_csv(io.StringIO("\n".join(ln for _, ln in kept)), skipinitialspace=True)

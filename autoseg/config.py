@@ -509,16 +509,23 @@ def load_config(path: str | Path) -> CampaignConfig:
             f"{path}: {size:,} bytes, more than the {MAX_CONFIG_BYTES:,} a campaign configuration "
             "may have; is this the right file?"
         )
+    return parse_config(read_text(path, "utf-8"), source=str(path))
+
+
+def read_text(path: Path, encoding: str = "utf-8-sig") -> str:
+    """A campaign text file's content, decoded as UTF-8 (``utf-8-sig`` also drops a BOM).
+
+    Bytes that are not UTF-8 are a :class:`CampaignError` naming the file, the line and the byte.
+    """
     raw = path.read_bytes()
     try:
-        text = raw.decode("utf-8")
+        return raw.decode(encoding)
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
         raise CampaignError(
             f"{path}:{line}: not UTF-8 text (byte {raw[exc.start]:#04x} at offset {exc.start}); "
             "save the file as UTF-8"
         ) from None
-    return parse_config(text, source=str(path))
 
 
 def with_source_overrides(
