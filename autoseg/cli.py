@@ -7,14 +7,60 @@ import functools
 import logging
 import os
 import sys
+from datetime import datetime
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, get_args
 
 import typer
+import typer.core
 
 from autoseg.importers.cli import app as import_app
 from autoseg.refine.registry import AUTO, refiner_choices
+
+
+def _type_name(param: typer.core._TyperParameter, ctx: object) -> str | None:  # noqa: SLF001
+    """A parameter's type in help, click's way: ``PATH``, ``INTEGER``, ``[auto|crf|...]``.
+
+    Flags show no type (``--mlflow / --no-mlflow`` says it); a range shows its base type (the
+    bounds follow as ``[x>=1]``); a repeatable option shows its item's type.
+    """
+    if getattr(param, "is_flag", False) or getattr(param, "count", False):
+        return None
+    desc = param.type_descriptor
+    if desc.is_choice:
+        label = _TYPER_DISPLAY_TYPE(param, ctx)[1:-1]  # typer's "<a|b>" or "<list[a|b]>"
+        return "[" + label.removeprefix("list[").removesuffix("]") + "]"
+    if desc.is_datetime and desc.parameter_info.formats:
+        return "[" + "|".join(desc.parameter_info.formats) + "]"
+    items = get_args(desc.annotation) if desc.is_list or desc.is_tuple else (desc.annotation,)
+    return " ".join(_click_name(item, desc) for item in items)
+
+
+def _click_name(annotation: object, desc: object) -> str:
+    """Click's name of one annotation: ``PATH``, ``INTEGER``, ``FLOAT``, ``TEXT``."""
+    if isinstance(annotation, type) and issubclass(annotation, os.PathLike):
+        return {"file": "FILE", "dir": "DIRECTORY"}.get(desc.path_type, "PATH")
+    names = {bool: "BOOLEAN", int: "INTEGER", float: "FLOAT", str: "TEXT", datetime: "DATETIME"}
+    if annotation in names:
+        return names[annotation]
+    return getattr(annotation, "__name__", str(annotation)).upper()
+
+
+def _usage_name(param: typer.core.TyperArgument) -> str:
+    """An argument in the usage line, click's way: ``CAMPAIGN``, ``[OUT]``, ``FILES...``."""
+    name = (param.metavar or param.name or "").upper()
+    name = name if param.required else f"[{name}]"
+    return name + ("..." if param.nargs != 1 else "")
+
+
+# Typer 0.29 writes types as ``<bool>``, ``<int range>``, ``<list[str]>`` and arguments as
+# ``{campaign}``; every parameter of every autoseg command (the ``import`` group's included)
+# uses click's names instead. These are typer's own hooks for the type column and usage line,
+# set once here; tests/test_cli.py reads every command's help.
+_TYPER_DISPLAY_TYPE = typer.core._TyperParameter.display_type  # noqa: SLF001
+typer.core._TyperParameter.display_type = _type_name  # noqa: SLF001
+typer.core.TyperArgument._usage_display_name = lambda self: _usage_name(self)  # noqa: SLF001
 
 app = typer.Typer(
     help="Semantic segmentation labels for aerial thermal frames from satellite land cover, "

@@ -36,9 +36,40 @@ def test_refiner_choices_come_from_the_registry_and_default_to_auto():
 
     wide = {"COLUMNS": "250"}  # rich wraps the help table to the terminal
     res = CliRunner().invoke(app, ["run", "--help"], env=wide)
-    assert "<" + "|".join(refiner_choices()) + ">" in res.output
+    assert "[" + "|".join(refiner_choices()) + "]" in res.output
     assert "[default: auto]" in res.output
     assert "[default: auto]" in CliRunner().invoke(app, ["demo", "--help"], env=wide).output
+
+
+def _command_paths(command, path=()):
+    yield path
+    for name, sub in getattr(command, "commands", {}).items():
+        yield from _command_paths(sub, (*path, name))
+
+
+def test_every_help_shows_click_type_names():
+    import re
+
+    import typer
+
+    paths = list(_command_paths(typer.main.get_command(app)))
+    assert ("import", "px4") in paths and ("run",) in paths
+    for path in paths:
+        res = CliRunner().invoke(app, [*path, "--help"], env={"COLUMNS": "250"})
+        assert res.exit_code == 0, (path, res.output)
+        # typer's own notation: <bool>, <int range>, <list[str]>, <path>, {campaign}
+        assert not re.search(r"<[a-z][a-z \[\]|-]*>|\{[a-z_]+\}", res.output), (path, res.output)
+    run_help = CliRunner().invoke(app, ["run", "--help"], env={"COLUMNS": "250"}).output
+    assert "Usage: root run [OPTIONS] CAMPAIGN" in run_help
+    rows = {m[1]: line for line in run_help.splitlines() if (m := re.search(r"(--[a-z-]+)", line))}
+    assert " PATH " in rows["--out"] and " TEXT " in rows["--dask"]
+    assert "INTEGER [x>=1]" in rows["--batch-size"]
+    assert "FLOAT [0.0<=x<=1.0]" in rows["--ignore-below"]
+    assert "[cm6|cm5|cm3]" in rows["--class-set"]
+    assert " TEXT " in rows["--trajectory"]  # repeatable: the item's type
+    assert "BOOL" not in rows["--mlflow"] and "BOOL" not in rows["--verbose"]  # flags: no type
+    px4 = CliRunner().invoke(app, ["import", "px4", "--help"], env={"COLUMNS": "250"}).output
+    assert "FLOAT" in px4 and "Usage: root import px4 [OPTIONS] LOG" in px4
 
 
 def test_refiner_options_are_yaml_scalars():
