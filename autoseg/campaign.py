@@ -27,11 +27,14 @@ from autoseg.config import (
     read_text,
 )
 from autoseg.geo.datum import DEFAULT_GEOID_GRID, GeoidGrid, GeoidGridError
-from autoseg.geo.rotations import UNIT_TOLERANCE, slerp
+from autoseg.geo.rotations import UNIT_TOLERANCE, quat_multiply, slerp
 
 FRAME_COLUMNS = ("frame", "timestamp")
 POSE_COLUMNS = ("timestamp", "lat", "lon", "alt", "qw", "qx", "qy", "qz")
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
+GIMBAL_COLUMNS = ("timestamp", "qw", "qx", "qy", "qz")
+#: What each ``gimbal.frame`` means: the quaternions of ``gimbal.csv`` rotate camera vectors into...
+GIMBAL_FRAMES = {"body": "camera (OpenCV) -> body (FRD)", "ned": "camera (OpenCV) -> NED"}
 
 
 @dataclass(frozen=True)
@@ -155,6 +158,87 @@ def read_pose_log(path: Path) -> PoseLog:
 
 
 @dataclass(frozen=True)
+class GimbalLog:
+    """A per-frame camera attitude log (``gimbal.csv``): times (s) and unit quaternions (w,x,y,z).
+
+    ``frame`` says what the quaternions rotate camera (OpenCV) vectors into: ``body`` (FRD, the
+    convention of ``camera.mount.quaternion_wxyz``) or ``ned`` (see :data:`GIMBAL_FRAMES`).
+    """
+
+    path: Path
+    t: np.ndarray
+    q: np.ndarray
+    frame: str = "body"
+    lines: np.ndarray | None = None
+
+    def line(self, i: int) -> int:
+        """The ``gimbal.csv`` line of sample ``i``."""
+        return int(self.lines[i]) if self.lines is not None else i + 2
+
+    def gap_at(self, time: float) -> tuple[int, float]:
+        """The sample interval holding ``time``: ``(i, t[i + 1] - t[i])``, 0 on a sample."""
+        i = int(np.clip(np.searchsorted(self.t, time, side="right") - 1, 0, len(self.t) - 2))
+        if time == self.t[i] or time == self.t[i + 1]:
+            return i, 0.0
+        return i, float(self.t[i + 1] - self.t[i])
+
+    def covers(self, time: float) -> bool:
+        """Whether ``time`` lies inside the log's span."""
+        return bool(self.t[0] <= time <= self.t[-1])
+
+    def interpolate(self, times: np.ndarray) -> np.ndarray:
+        """SLERP of the attitude at ``times`` (inside the span), ``(N, 4)``; as :class:`PoseLog`."""
+        times = np.asarray(times, dtype=np.float64)
+        if times.size and (times.min() < self.t[0] or times.max() > self.t[-1]):
+            raise ValueError("times outside the gimbal log's span; such frames are skipped")
+        i = np.clip(np.searchsorted(self.t, times, side="right") - 1, 0, len(self.t) - 2)
+        frac = (times - self.t[i]) / (self.t[i + 1] - self.t[i])
+        return slerp(self.q[i], self.q[i + 1], frac)
+
+
+def read_gimbal_log(path: Path, frame: str = "body") -> GimbalLog:
+    """Read and validate ``gimbal.csv`` as :func:`read_pose_log` does ``poses.csv``.
+
+    Every sample must be finite, times strictly increasing, quaternions of unit norm (within
+    :data:`~autoseg.geo.rotations.UNIT_TOLERANCE`; normalised on reading); errors name the line.
+    """
+    if frame not in GIMBAL_FRAMES:
+        raise ValueError(f"gimbal frame {frame!r} is not one of {sorted(GIMBAL_FRAMES)}")
+    meaning = GIMBAL_FRAMES[frame]
+    fix = f"it is the gimbal log with columns {', '.join(GIMBAL_COLUMNS)} ({meaning})"
+    df = _read_csv(path, GIMBAL_COLUMNS, fix)
+    values = df[list(GIMBAL_COLUMNS)].apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
+    lines = df.attrs["lines"]
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise CampaignError(
+            f"{path}:{lines[row]}: column `{GIMBAL_COLUMNS[col]}` is not a finite number "
+            f"({int(bad.any(axis=1).sum())} row(s) affected); remove or repair the row(s)"
+        )
+    t, q = values[:, 0], values[:, 1:5]
+    norms = np.linalg.norm(q, axis=1)
+    off = np.abs(norms - 1.0) > UNIT_TOLERANCE
+    if off.any():
+        row = int(np.flatnonzero(off)[0])
+        raise CampaignError(
+            f"{path}:{lines[row]}: quaternion (qw, qx, qy, qz) = {q[row].tolist()} has norm "
+            f"{norms[row]:.6f}, not 1; write unit quaternions (Hamilton, scalar first, {meaning} "
+            "as campaign.yaml's gimbal.frame says)"
+        )
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        row = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise CampaignError(
+            f"{path}:{lines[row]}: timestamp {t[row]} does not increase after {t[row - 1]}; sort "
+            "the log by time and drop duplicate samples"
+        )
+    if len(t) < 2:
+        raise CampaignError(f"{path}: needs at least two gimbal samples to interpolate")
+    return GimbalLog(path=path, t=t, q=q / norms[:, None], frame=frame, lines=lines)
+
+
+@dataclass(frozen=True)
 class Frame:
     """One thermal frame of a trajectory."""
 
@@ -174,6 +258,8 @@ class FramePose:
     lon: float
     height: float
     q_ned_body: np.ndarray
+    #: camera (OpenCV) -> body (FRD) from ``gimbal.csv`` (``None``: the fixed mount rotation)
+    q_body_cam: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -196,6 +282,8 @@ class Trajectory:
     skipped: list[SkippedFrame] = field(default_factory=list)
     #: the geoid grid for ellipsoidal heights (set by :func:`load_campaign`; ``None``: EGM96)
     geoid: GeoidGrid | None = None
+    #: the per-frame camera attitude (``gimbal.csv``), replacing the fixed mount rotation
+    gimbal: GimbalLog | None = None
 
     def frame_poses(
         self,
@@ -210,10 +298,19 @@ class Trajectory:
         For ``ellipsoid`` heights ``H = h - N``: ``N`` is ``geoid_height_m`` when given, else
         computed per pose from :attr:`geoid` (default EGM96). ``dem_height(lat, lon)`` (needed for
         ``above_takeoff``) samples the DEM; the take-off elevation is the DEM under the log's
-        first pose.
+        first pose. With a :attr:`gimbal` log each pose also carries ``q_body_cam``, the gimbal
+        attitude SLERP-interpolated to the frame time (``ned`` logs turned into camera -> body by
+        the interpolated body attitude: ``q_body_cam = conj(q_ned_body) * q_ned_cam``).
         """
         times = np.array([f.timestamp for f in frames]) + self.time_offset_s
         lat, lon, alt, q = self.poses.interpolate(times)
+        cams: list[np.ndarray | None] = [None] * len(frames)
+        if self.gimbal is not None and len(frames):
+            g = self.gimbal.interpolate(times)
+            if self.gimbal.frame == "ned":
+                g = quat_multiply(q * np.array([1.0, -1.0, -1.0, -1.0]), g)
+                g /= np.linalg.norm(g, axis=1, keepdims=True)
+            cams = list(g)
         if altitude == "orthometric":
             height = alt
         elif altitude == "ellipsoid":
@@ -238,8 +335,8 @@ class Trajectory:
         else:
             raise ValueError(f"unknown altitude mode {altitude!r}")
         return [
-            FramePose(float(a), float(b), float(h), qq)
-            for a, b, h, qq in zip(lat, lon, height, q, strict=True)
+            FramePose(float(a), float(b), float(h), qq, gc)
+            for a, b, h, qq, gc in zip(lat, lon, height, q, cams, strict=True)
         ]
 
 
@@ -261,6 +358,7 @@ def read_trajectory(
     *,
     max_gap_s: float = DEFAULT_MAX_POSE_GAP_S,
     campaign: Path | None = None,
+    gimbal_frame: str = "body",
 ) -> Trajectory:
     """Read ``frames.csv`` and ``poses.csv`` of one trajectory folder, validating both.
 
@@ -268,12 +366,18 @@ def read_trajectory(
     than ``max_gap_s`` apart (no interpolation across a hole in the log), or whose file is
     missing, are kept in :attr:`Trajectory.skipped` with a reason instead of failing the
     trajectory. With ``campaign`` (the campaign folder, resolved) every file read must stay inside
-    it after resolving symlinks.
+    it after resolving symlinks. An optional ``gimbal.csv`` (read as ``gimbal_frame``, campaign.yaml
+    ``gimbal.frame``) is validated the same way; frames outside its span or in one of its gaps
+    are skipped too.
     """
     boundary = campaign.resolve() if campaign is not None else None
     for name in ("poses.csv", "frames.csv"):
         _inside(root / name, boundary, name, str(root))
     poses = read_pose_log(root / "poses.csv")
+    gimbal = None
+    if (root / "gimbal.csv").exists():
+        _inside(root / "gimbal.csv", boundary, "gimbal.csv", str(root))
+        gimbal = read_gimbal_log(root / "gimbal.csv", gimbal_frame)
     frames_csv = root / "frames.csv"
     df = _read_csv(frames_csv, FRAME_COLUMNS, "it lists the thermal frames: frame, timestamp")
     stamps = pd.to_numeric(df["timestamp"], errors="coerce").to_numpy(np.float64)
@@ -332,13 +436,33 @@ def read_trajectory(
                     "(repair the log or raise poses.max_gap_s)",
                 )
             )
+        elif gimbal is not None and not gimbal.covers(t):
+            skipped.append(
+                SkippedFrame(
+                    frame,
+                    f"{frames_csv}:{line}: frame time {ts:.3f} s (+ offset {time_offset_s} s) lies "
+                    f"outside the gimbal log {gimbal.path.name} span [{gimbal.t[0]:.3f}, "
+                    f"{gimbal.t[-1]:.3f}] s; gimbal.csv is on the pose log's clock",
+                )
+            )
+        elif gimbal is not None and gimbal.gap_at(t)[1] > max_gap_s:
+            k, gap = gimbal.gap_at(t)
+            skipped.append(
+                SkippedFrame(
+                    frame,
+                    f"{frames_csv}:{line}: frame time {ts:.3f} s falls in a {gap:.3f} s gap of "
+                    f"the gimbal log ({gimbal.path.name} lines {gimbal.line(k)}-"
+                    f"{gimbal.line(k + 1)}), longer than poses.max_gap_s = {max_gap_s} s; the "
+                    "attitude is not interpolated across it",
+                )
+            )
         elif not frame.path.exists():
             skipped.append(
                 SkippedFrame(frame, f"{frames_csv}:{line}: frame file {frame.path} is missing")
             )
         else:
             frames.append(frame)
-    return Trajectory(root.name, root, frames, poses, time_offset_s, skipped)
+    return Trajectory(root.name, root, frames, poses, time_offset_s, skipped, gimbal=gimbal)
 
 
 @dataclass
@@ -424,6 +548,7 @@ def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Ca
             config.poses.time_offset_s,
             max_gap_s=config.poses.max_gap_s,
             campaign=root,
+            gimbal_frame=config.gimbal.frame,
         )
         for i in ids
     ]
@@ -433,11 +558,12 @@ def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Ca
 
 
 def manifest_hash(root: str | Path) -> str:
-    """Content hash of a campaign's manifest (campaign.yaml, frames.csv and poses.csv files)."""
+    """Content hash of a campaign's manifest (campaign.yaml, frames.csv, poses.csv, gimbal.csv)."""
     root = campaign_root(root)
     digest = hashlib.sha256()
     files = [root / "campaign.yaml", *sorted((root / "trajectories").glob("*/frames.csv"))]
     files += sorted((root / "trajectories").glob("*/poses.csv"))
+    files += sorted((root / "trajectories").glob("*/gimbal.csv"))
     for f in files:
         digest.update(str(f.relative_to(root)).encode())
         digest.update(f.read_bytes())

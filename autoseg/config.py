@@ -223,6 +223,19 @@ class LandcoverSource(SourceConfig):
         return value
 
 
+class GimbalConfig(_Strict):
+    """How to read the optional per-frame camera attitude ``trajectories/<id>/gimbal.csv``.
+
+    Attributes:
+        frame: what the quaternions of ``gimbal.csv`` rotate camera (OpenCV) vectors into:
+            ``body`` (the vehicle's FRD body frame, the convention of
+            ``camera.mount.quaternion_wxyz``) or ``ned`` (the camera attitude directly, camera ->
+            NED). See docs/conventions.md.
+    """
+
+    frame: Literal["body", "ned"] = "body"
+
+
 class SourcesConfig(_Strict):
     """The rasters a campaign is labelled from."""
 
@@ -365,6 +378,7 @@ class CampaignConfig(_Strict):
     name: str = Field(min_length=1)
     camera: CameraConfig
     poses: PosesConfig = PosesConfig()
+    gimbal: GimbalConfig = GimbalConfig()
     sources: SourcesConfig
     labels: LabelsConfig | None = None
     terrain: TerrainConfig = TerrainConfig()

@@ -270,7 +270,13 @@ class FrameLabeler:
         """The projection of a pose: labels, regions and range."""
         t0 = time.perf_counter()
         cam_pose = camera_pose(
-            pose.lat, pose.lon, pose.height, pose.q_ned_body, self.mount, self.map_frame
+            pose.lat,
+            pose.lon,
+            pose.height,
+            pose.q_ned_body,
+            self.mount,
+            self.map_frame,
+            q_body_cam=pose.q_body_cam,  # a gimbal's attitude, else the fixed mount
         )
         mesh = build_mesh(self.terrain, cam_pose, self.camera, self.mesh_spec)
         t1 = time.perf_counter()

@@ -31,6 +31,13 @@ from autoseg.outputs import write_json
 from autoseg.terrain import SemanticTerrain
 
 
+def _gimbal(poses: list) -> np.ndarray | None:
+    """The poses' gimbal attitudes ``(N, 4)`` (``gimbal.csv``), or ``None`` for a fixed mount."""
+    if not poses or poses[0].q_body_cam is None:
+        return None
+    return np.stack([p.q_body_cam for p in poses])
+
+
 def border_pixels(camera: CameraModel, per_edge: int = 16) -> np.ndarray:
     """``(4 * per_edge, 2)`` pixel coordinates ``(u, v)`` around the image border.
 
@@ -166,6 +173,7 @@ def features(
                 np.stack([p.q_ned_body for p in poses]),
                 mount,
                 map_frame,
+                q_body_cam=_gimbal(poses),
             )
             for fr, pose, cam in zip(frames, poses, cams, strict=True):
                 e, n, clipped = footprint(

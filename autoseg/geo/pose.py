@@ -93,6 +93,7 @@ def camera_poses(
     q_ned_body: np.ndarray,
     mount: CameraMount,
     frame: MapFrame,
+    q_body_cam: np.ndarray | None = None,
 ) -> list[CameraPose]:
     """Vectorised :func:`camera_pose` for ``N`` vehicle samples.
 
@@ -104,6 +105,8 @@ def camera_poses(
         q_ned_body: ``(N, 4)`` unit quaternions ``(w, x, y, z)``, body (FRD) -> NED.
         mount: the camera mount (``q_body_cam``, translation in body coordinates).
         frame: the campaign's map frame.
+        q_body_cam: ``(N, 4)`` per-sample camera (OpenCV) -> body (FRD) rotations of a gimbal
+            (``gimbal.csv``), replacing ``mount``'s fixed rotation; the mount translation stays.
 
     Returns:
         one :class:`CameraPose` per sample.
@@ -127,7 +130,13 @@ def camera_poses(
     k = frame.scale_factor(lat, lon)
     r_render_ned = r_render_ned_from_convergence(gamma)  # (N, 3, 3)
     r_render_body = r_render_ned @ quat_to_matrix(q)
-    r_render_cam = r_render_body @ mount.R_body_cam
+    if q_body_cam is None:
+        r_render_cam = r_render_body @ mount.R_body_cam
+    else:
+        g = np.asarray(q_body_cam, dtype=np.float64).reshape(-1, 4)
+        if g.shape[0] != n:
+            raise ValueError(f"q_body_cam {g.shape} must give one rotation per sample ({n})")
+        r_render_cam = r_render_body @ quat_to_matrix(_check_quaternions(g))
     offset = r_render_body @ mount.translation  # ground metres in the render frame
     pos = np.stack([e + k * offset[:, 0], north + k * offset[:, 1], h + offset[:, 2]], axis=1)
     return [
@@ -143,6 +152,7 @@ def camera_pose(
     q_ned_body: np.ndarray,
     mount: CameraMount,
     frame: MapFrame,
+    q_body_cam: np.ndarray | None = None,
 ) -> CameraPose:
     """The camera pose of one vehicle sample (see :func:`camera_poses` for the arguments).
 
@@ -157,6 +167,7 @@ def camera_pose(
         np.asarray(q_ned_body, dtype=np.float64).reshape(1, 4),
         mount,
         frame,
+        None if q_body_cam is None else np.asarray(q_body_cam, dtype=np.float64).reshape(1, 4),
     )[0]
 
 
