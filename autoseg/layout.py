@@ -94,6 +94,11 @@ class OutputLayout:
         return self.root / "run.json"
 
     @property
+    def exports_record(self) -> Path:
+        """The exports made of this run (``autoseg export``), newest last; the report links them."""
+        return self.root / "exports.json"
+
+    @property
     def coverage_plot(self) -> Path:
         """Kept-pixel accuracy against coverage."""
         return self.root / "coverage.png"

@@ -179,6 +179,7 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
         ("frames labelled", frames.get("done")),
         ("failed", frames.get("failed")),
         ("skipped", frames.get("skipped")),
+        ("degraded (unknown ground)", frames.get("degraded", 0)),
     ]
     for kind in ("projected", "refined"):
         summary = metrics.get(kind)
@@ -229,6 +230,7 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
                 "refined": {"miou": ref.get("miou")},
                 "iou": ref.get("iou") or proj.get("iou") or {},
                 "failures": r.get("failures") or [],
+                "degraded": r.get("degraded") or [],
                 "per_frame_figure": _figure(
                     out,
                     layout.per_frame_plot(tid),
@@ -251,6 +253,7 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
     }
     heads = ["trajectory", "frames", "failed", "skipped", "projected mIoU", "refined mIoU"]
     heads += [f"IoU {c}" for c in class_names]
+    exports = _read_json(layout.exports_record) if layout.exports_record.exists() else []
     return (
         _environment()
         .get_template("report.html")
@@ -275,8 +278,25 @@ def render_report(out: str | Path, *, embed: bool = False, title: str | None = N
             settings=run.get("settings") or {"refiner": refiner, "class_set": class_set},
             config=config,
             extra=extra,
+            exports=[
+                {
+                    "format": str(e.get("format")),
+                    "dest": str(e.get("dest")),
+                    "href": _export_href(out, Path(str(e.get("dest")))),
+                    "written": str(e.get("written", "")),
+                }
+                for e in exports
+            ],
         )
     )
+
+
+def _export_href(out: Path, dest: Path) -> str:
+    """A link to an export folder: relative to ``out`` when it lies inside, else a file URL."""
+    try:
+        return dest.resolve().relative_to(out).as_posix() + "/"
+    except ValueError:
+        return dest.resolve().as_uri() + "/"
 
 
 def write_report(out: str | Path, *, embed: bool = False, path: str | Path | None = None) -> Path:

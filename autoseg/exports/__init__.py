@@ -45,7 +45,40 @@ def export(fmt: str, out_dir: str | Path, dest: str | Path, **options: Any) -> P
     if unknown:
         known = sorted(accepted - {"out_dir", "dest", "run"})
         raise ExportError(f"format {fmt!r} has no option {unknown}; its options: {known}")
-    return fn(out_dir, dest, **options)
+    path = fn(out_dir, dest, **options)
+    record_export(out_dir, fmt, path)
+    return path
+
+
+def record_export(out_dir: str | Path, fmt: str, dest: str | Path) -> None:
+    """Add an export to ``OUT/exports.json`` (one entry per destination, the newest kept).
+
+    ``OUT/report.html`` is rewritten when the run has one, so the report links the exports.
+    """
+    import json
+    from datetime import UTC, datetime
+
+    from autoseg.layout import OutputLayout
+    from autoseg.outputs import atomic_write
+
+    layout = OutputLayout(Path(out_dir))
+    record = layout.exports_record
+    entries = json.loads(record.read_text()) if record.exists() else []
+    dest = str(Path(dest).resolve())
+    entries = [e for e in entries if e.get("dest") != dest]
+    entries.append(
+        {
+            "format": fmt,
+            "dest": dest,
+            "written": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+    )
+    with atomic_write(record, "w") as fh:
+        fh.write(json.dumps(entries, indent=2))
+    if (layout.root / "report.html").exists():
+        from autoseg.report import write_report
+
+        write_report(layout.root)
 
 
 __all__ = [
@@ -57,4 +90,5 @@ __all__ = [
     "export",
     "exporter",
     "read_run",
+    "record_export",
 ]

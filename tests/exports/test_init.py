@@ -50,3 +50,32 @@ def test_cli_export_writes_and_errors_in_one_line(tiny_run, tmp_path):
         app, ["export", str(out), "-f", "coco", "-d", str(tmp_path / "c"), "--ratios", "1,0,0"]
     )
     assert res.exit_code == 2 and "has no option ['ratios']" in res.output
+
+
+def test_exports_are_recorded_and_linked_from_the_report(tiny_run, tmp_path):
+    import shutil
+
+    from autoseg.exports import export
+    from autoseg.report import write_report
+
+    out = tmp_path / "out"
+    shutil.copytree(tiny_run[0], out)
+    (out / "exports.json").unlink(missing_ok=True)  # the session's run may be exported already
+    (out / "metrics.json").write_text(json.dumps({"class_set": "cm6", "refiner": "none"}))
+    write_report(out)
+    inside, outside = out / "exports" / "coco", tmp_path / "elsewhere" / "m"
+    export("manifest", out, outside)
+    export("coco", out, inside, images=False)
+    record = json.loads((out / "exports.json").read_text())
+    assert [(e["format"], e["dest"]) for e in record] == [
+        ("manifest", str(outside.resolve())),
+        ("coco", str(inside.resolve())),
+    ]
+    page = (out / "report.html").read_text()
+    assert 'href="exports/coco/"' in page and f'href="{outside.resolve().as_uri()}/"' in page
+    # a second export to the same destination replaces its entry (newest last)
+    export("manifest", out, outside, overwrite=True)
+    assert [e["format"] for e in json.loads((out / "exports.json").read_text())] == [
+        "coco",
+        "manifest",
+    ]
