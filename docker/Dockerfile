@@ -57,9 +57,10 @@ ENV NVIDIA_VISIBLE_DEVICES=all \
 FROM torch-${TORCH} AS worker
 WORKDIR /opt/autoseg
 # dependencies first (a layer that survives code changes), then pyrender without its PyOpenGL pin
+# and label-studio-sdk without its opencv pin (its other dependencies are in requirements.txt)
 COPY requirements.txt pyproject.toml README.md ./
 RUN pip install --no-cache-dir -r requirements.txt \
-    && pip install --no-cache-dir --no-deps pyrender==0.1.45
+    && pip install --no-cache-dir --no-deps pyrender==0.1.45 label-studio-sdk==2.1.2
 COPY autoseg ./autoseg
 COPY tasks ./tasks
 COPY flows ./flows
