@@ -51,6 +51,9 @@ class ImportedTrajectory:
     alt: np.ndarray
     q_wxyz: np.ndarray
     frames: list[ImportedFrame] = field(default_factory=list)
+    gimbal_q_wxyz: np.ndarray | None = None
+    """a gimbal's camera attitude at the times ``t`` (written as ``gimbal.csv``, read as the
+    campaign's ``gimbal.frame`` says), or ``None`` for a fixed mount."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,8 @@ class ImportedCampaign:
     trajectories: list[ImportedTrajectory]
     labels: dict[str, Any] | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    gimbal: dict[str, Any] | None = None
+    """the ``gimbal:`` block of campaign.yaml (``{"frame": "ned"}``) where trajectories have one."""
     """written to ``import.json``: sources read, topics used, what could not be recovered."""
 
 
@@ -103,6 +108,8 @@ def _check_trajectory(traj: ImportedTrajectory) -> None:
             raise ImportInputError(f"trajectory {traj.id}: {key} has {len(arr)} rows, t has {n}")
     if traj.q_wxyz.shape != (n, 4):
         raise ImportInputError(f"trajectory {traj.id}: quaternions must be ({n}, 4)")
+    if traj.gimbal_q_wxyz is not None and np.shape(traj.gimbal_q_wxyz) != (n, 4):
+        raise ImportInputError(f"trajectory {traj.id}: gimbal quaternions must be ({n}, 4)")
     if n < 2:
         raise ImportInputError(
             f"trajectory {traj.id}: {n} pose sample(s); at least two are needed to interpolate"
@@ -128,6 +135,15 @@ def _write_poses(path: Path, traj: ImportedTrajectory) -> None:
                 f"{traj.t[i]:.6f},{traj.lat[i]:.9f},{traj.lon[i]:.9f},{traj.alt[i]:.4f},"
                 f"{q[i, 0]:.9f},{q[i, 1]:.9f},{q[i, 2]:.9f},{q[i, 3]:.9f}\n"
             )
+
+
+def _write_gimbal(path: Path, traj: ImportedTrajectory) -> None:
+    q = np.asarray(traj.gimbal_q_wxyz, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    with path.open("w") as f:
+        f.write("timestamp,qw,qx,qy,qz\n")
+        for i in range(len(traj.t)):
+            f.write(f"{traj.t[i]:.6f}," + ",".join(f"{v:.12f}" for v in q[i]) + "\n")
 
 
 def _write_label(dst: Path, label: Path | np.ndarray) -> None:
@@ -183,6 +199,8 @@ def write_campaign(campaign: ImportedCampaign, out: str | Path) -> Path:
             "poses": _plain(campaign.poses),
             "sources": _plain(campaign.sources),
         }
+        if campaign.gimbal is not None:
+            config["gimbal"] = _plain(campaign.gimbal)
         if campaign.labels is not None:
             config["labels"] = _plain(campaign.labels)
         (tmp / "campaign.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
@@ -190,6 +208,8 @@ def write_campaign(campaign: ImportedCampaign, out: str | Path) -> Path:
             root = tmp / "trajectories" / traj.id
             (root / "frames").mkdir(parents=True)
             _write_poses(root / "poses.csv", traj)
+            if traj.gimbal_q_wxyz is not None:
+                _write_gimbal(root / "gimbal.csv", traj)
             rows = ["frame,timestamp"]
             for fr in sorted(traj.frames, key=lambda f: f.timestamp):
                 name = fr.name or fr.source.name

@@ -5,12 +5,14 @@ Read without exiftool: the JPEG's segments are walked in Python.
 * Frame: the APP3 segments concatenated are DJI's raw ``ThermalData`` (16-bit little-endian, one
   value per pixel) when their length is ``2 * width * height``: written as a 16-bit PNG. Without
   it (XT2 and older files) the 8-bit JPEG image itself, as one channel; ``import.json`` says which.
-* Pose: XMP ``drone-dji:GpsLatitude``, ``GpsLongitude``, ``AbsoluteAltitude`` and
-  ``GimbalYawDegree``, ``GimbalPitchDegree``, ``GimbalRollDegree``: the gimbal angles are the
-  camera's own attitude in NED (yaw from true north, pitch from the horizon, -90 = nadir). The
-  campaign's body is the camera's FRD frame (x optical axis, y image right, z image down):
-  ``q_ned_body = Rz(yaw) Ry(pitch) Rx(roll)`` and the mount is the fixed permutation
-  ``q_frd_cv`` (OpenCV camera -> camera FRD), translation zero; no fixed body mount applies.
+* Pose: XMP ``drone-dji:GpsLatitude``, ``GpsLongitude``, ``AbsoluteAltitude``; the body
+  attitude ``q_ned_body = Rz(yaw) Ry(pitch) Rx(roll)`` from ``FlightYaw/Pitch/RollDegree``.
+* Gimbal: ``GimbalYawDegree``, ``GimbalPitchDegree``, ``GimbalRollDegree`` are the camera's own
+  attitude in NED (yaw from true north, pitch from the horizon, -90 = nadir), written as
+  ``gimbal.csv`` with ``gimbal.frame: ned``: ``q_ned_cam = Rz(yaw) Ry(pitch) Rx(roll) q_frd_cv``
+  (``q_frd_cv``: OpenCV camera -> camera FRD). It replaces the fixed mount (``q_frd_cv``,
+  translation zero, kept in campaign.yaml for a reader without gimbal.csv). An image without the
+  Flight angles takes the camera's FRD frame as its body (``q_body_cam = q_frd_cv``).
 * Altitude datum: ``AltitudeType`` ``RtkAlt`` -> ``ellipsoid`` (RTK heights are WGS84
   ellipsoidal), otherwise (``GpsFusionAlt``, absent) -> ``orthometric`` (GNSS/barometer fused
   height above mean sea level); override with ``altitude``.
@@ -32,7 +34,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from autoseg.geo.rotations import quat_from_euler_zyx
+from autoseg.geo.rotations import quat_from_euler_zyx, quat_multiply
 from autoseg.importers._campaign import (
     ImportedCampaign,
     ImportedFrame,
@@ -147,8 +149,10 @@ def read_image(path: Path) -> dict[str, Any]:
             raise ImportInputError(f"{path}: the JPEG image cannot be decoded")
         source = "JPEG image (8-bit; no 16-bit ThermalData in the file)"
     values = {k: float(xmp[k]) for k in REQUIRED}
+    flight = [xmp.get(f"Flight{a}Degree", "") for a in ("Yaw", "Pitch", "Roll")]
     return {
         "values": values,
+        "flight": [float(a) for a in flight] if all(flight) else None,
         "altitude_type": xmp.get("AltitudeType", ""),
         "model": xmp.get("Model") or exif["model"],
         "focal_mm": exif["focal_mm"],
@@ -236,18 +240,29 @@ def import_dji(
         times = [float(i) for i in range(len(images))]  # order of the file names
         timing = "file order (capture times missing or not increasing)"
     t0 = times[0]
-    rows, frames = [], []
+    rows, frames, gimbal = [], [], []
     for p, im, t in zip(files, images, times, strict=True):
         v = im["values"]
         angles = [v["GimbalYawDegree"], v["GimbalPitchDegree"], v["GimbalRollDegree"]]
-        q = quat_from_euler_zyx(*np.deg2rad(angles))
+        q_cam = quat_from_euler_zyx(*np.deg2rad(angles))  # camera FRD -> NED
+        flight = im["flight"] or angles
+        q = quat_from_euler_zyx(*np.deg2rad(flight))
         rows.append((t - t0, v["GpsLatitude"], v["GpsLongitude"], v["AbsoluteAltitude"], *q))
+        gimbal.append(quat_multiply(q_cam, np.asarray(Q_FRD_CV)))
         png = work / f"{p.stem}.png"
         if not cv2.imwrite(str(png), im["frame"]):
             raise ImportInputError(f"cannot write {png}")
         frames.append(ImportedFrame(png, t - t0))
     if len(rows) == 1:
         rows.append((rows[0][0] + 1e-3, *rows[0][1:]))
+        gimbal.append(gimbal[0])
+    body = sum(bool(im["flight"]) for im in images)
+    if 0 < body < len(images):
+        lacking = next(p for p, im in zip(files, images, strict=True) if not im["flight"])
+        raise ImportInputError(
+            f"{lacking}: XMP lacks FlightYaw/Pitch/RollDegree, which other images of {folder} "
+            "have; import the images with and without them separately"
+        )
     arr = np.array(rows, dtype=np.float64)
     traj = ImportedTrajectory(
         id=folder.name,
@@ -257,6 +272,7 @@ def import_dji(
         alt=arr[:, 3],
         q_wxyz=arr[:, 4:8],
         frames=frames,
+        gimbal_q_wxyz=np.array(gimbal),
     )
     provenance = {
         "importer": "dji",
@@ -264,18 +280,24 @@ def import_dji(
         "model": first["model"],
         "frames": first["frame_source"],
         "altitude": f"AbsoluteAltitude as {datum} (AltitudeType {sorted(types)})",
-        "attitude": "GimbalYaw/Pitch/RollDegree (the camera's own attitude)",
+        "attitude": (
+            "body: FlightYaw/Pitch/RollDegree"
+            if body
+            else "body: the camera's FRD frame (no FlightYaw/Pitch/RollDegree in the XMP)"
+        ),
+        "gimbal": "gimbal.csv (frame ned) from GimbalYaw/Pitch/RollDegree, the camera's attitude",
         "time": timing,
         "camera": "calibration given" if camera else "nominal: EXIF FocalLength / pixel pitch",
         "not_recovered": [
             *([] if camera else ["lens distortion (nominal camera)"]),
-            "vehicle body attitude (FlightYaw/Pitch/RollDegree are not needed: gimbal angles)",
+            *([] if body else ["vehicle body attitude (no FlightYaw/Pitch/RollDegree)"]),
         ],
     }
     return ImportedCampaign(
         name=name or folder.name,
         camera=cam,
         poses={"attitude": "body_to_ned", "altitude": datum},
+        gimbal={"frame": "ned"},
         sources=sources or default_sources(),
         trajectories=[traj],
         provenance=provenance,

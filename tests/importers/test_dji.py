@@ -34,11 +34,15 @@ def test_real_h20n_image(tmp_path):
     assert camp.config.poses.altitude == "orthometric"  # AltitudeType GpsFusionAlt
     assert c.provenance["frames"].startswith("ThermalData (16-bit")
     # XMP values as exiftool reports them for this file (thermal_parser's DJI_0006_R.txt)
-    log = camp.trajectories[0].poses
-    lat, lon, alt, q = log.interpolate(np.array([0.0]))
+    traj = camp.trajectories[0]
+    lat, lon, alt, q = traj.poses.interpolate(np.array([0.0]))
     np.testing.assert_allclose([lat[0], lon[0], alt[0]], [22.596196357, 114.007268015, 90.337])
-    # the optical axis in NED from the gimbal angles (yaw -106.6, pitch -32.9)
-    axis = quat_to_matrix(q[0]) @ quat_to_matrix(np.array(Q_FRD_CV)) @ [0.0, 0.0, 1.0]
+    # the body is the vehicle's (FlightYaw -86.0, FlightPitch +2.2, FlightRoll +1.8) ...
+    np.testing.assert_allclose(_euler_zyx(quat_to_matrix(q[0])), [-86.0, 2.2, 1.8], atol=1e-6)
+    # ... and the gimbal (gimbal.csv, frame ned) gives the optical axis (yaw -106.6, pitch -32.9)
+    assert camp.config.gimbal.frame == "ned" and traj.gimbal is not None
+    pose = traj.frame_poses(traj.frames, "orthometric")[0]
+    axis = quat_to_matrix(pose.q_ned_body) @ quat_to_matrix(pose.q_body_cam) @ [0.0, 0.0, 1.0]
     y, p = np.deg2rad([-106.6, -32.9])
     np.testing.assert_allclose(axis, [np.cos(p) * np.cos(y), np.cos(p) * np.sin(y), -np.sin(p)])
     # the frame is the raw 16-bit blob: 640 x 512 values, not the 8-bit rendering
