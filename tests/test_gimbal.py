@@ -178,3 +178,39 @@ def test_config_gimbal_frame_is_validated():
     assert GimbalConfig().frame == "body"
     with pytest.raises(ValueError):
         GimbalConfig(frame="enu")
+
+
+def test_gimbal_replaces_the_mount_rotation_but_keeps_its_translation():
+    from autoseg.geo.camera import CameraMount
+    from autoseg.geo.utm import MapFrame
+
+    frame = MapFrame("EPSG:32611")
+    mount = CameraMount((0.5, 0.5, 0.5, 0.5), (0.3, -0.1, 0.2))
+    q_body = quat_from_euler_zyx(0.4, -0.1, 0.05)
+    gimbal = quat_multiply(quat_from_euler_zyx(0.0, np.deg2rad(-30.0), 0.0), Q_FRD_CV)
+    args = ([36.1], [-115.2], [900.0], q_body[None], mount, frame)
+    fixed = camera_poses(*args)[0]
+    turned = camera_poses(*args, q_body_cam=gimbal[None])[0]
+    np.testing.assert_array_equal(turned.position_map, fixed.position_map)
+    r_ned_body = quat_to_matrix(q_body)
+    # the optical axis: body -> pitched 30 degrees down from the body's x axis
+    axis_ned = r_ned_body @ quat_to_matrix(gimbal) @ [0.0, 0.0, 1.0]
+    assert np.degrees(np.arcsin(axis_ned @ (r_ned_body @ [0.0, 0.0, 1.0]))) == pytest.approx(30.0)
+    assert not np.allclose(turned.R_render_cam, fixed.R_render_cam, atol=1e-3)
+    with pytest.raises(ValueError, match="one rotation per sample"):
+        camera_poses(*args, q_body_cam=np.tile(gimbal, (2, 1)))
+    with pytest.raises(ValueError, match="norm"):
+        camera_poses(*args, q_body_cam=2 * gimbal[None])
+
+
+def test_manifest_hash_covers_gimbal_csv(setup, tmp_path):
+    from autoseg.campaign import manifest_hash
+
+    root, camp, _, _ = setup
+    copy = tmp_path / "campaign"
+    shutil.copytree(root, copy)
+    before = manifest_hash(copy)
+    traj = camp.trajectories[0]
+    q = [camp.config.camera.mount.quaternion_wxyz] * len(traj.poses.t)
+    _write_gimbal(copy / "trajectories" / traj.id / "gimbal.csv", traj.poses.t, q)
+    assert manifest_hash(copy) != before
