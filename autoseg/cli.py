@@ -7,6 +7,7 @@ import functools
 import logging
 import os
 import sys
+import threading
 from datetime import datetime
 from enum import StrEnum
 from pathlib import Path
@@ -122,7 +123,17 @@ class _UserErrorRecords(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
         from autoseg.errors import AutosegError
 
-        return not (record.exc_info and isinstance(record.exc_info[1], AutosegError))
+        if record.exc_info and isinstance(record.exc_info[1], AutosegError):
+            return False
+        if "encountered an exception " not in str(record.msg):  # a task's "Finished in state"
+            return True
+        names, todo = set(), [AutosegError]
+        while todo:
+            cls = todo.pop()
+            names.add(cls.__name__)
+            todo.extend(cls.__subclasses__())
+        message = record.getMessage()
+        return not any(f"encountered an exception {n}:" in message for n in names)
 
 
 @contextlib.contextmanager
@@ -142,6 +153,76 @@ def _user_errors_logged_once():  # noqa: ANN202
     finally:
         for h in handlers:
             h.removeFilter(only_one)
+
+
+class _AboveTheBar:
+    """A text stream that writes whole lines above a tqdm bar (cleared, written, redrawn)."""
+
+    def __init__(self, bar, real) -> None:  # noqa: ANN001 (a tqdm bar, a text stream)
+        self._bar, self._real, self._pending = bar, real, ""
+        self._lock = threading.Lock()
+
+    def write(self, text: str) -> int:
+        """Keep ``text`` until its line ends; write each finished line above the bar."""
+        with self._lock:
+            lines = (self._pending + text).split("\n")
+            self._pending = lines.pop()
+            if lines:
+                self._emit("".join(f"{line}\n" for line in lines))
+        return len(text)
+
+    def _emit(self, text: str) -> None:
+        with self._bar.external_write_mode(file=self._bar.fp):  # clears the bar, redraws it
+            self._real.write(text)
+            self._real.flush()
+
+    def flush(self) -> None:
+        """Whole lines are already written; a partial line waits for its end."""
+
+    def close_line(self) -> None:
+        """Write what is left of an unfinished line."""
+        with self._lock:
+            if self._pending:
+                self._emit(self._pending + "\n")
+                self._pending = ""
+
+    def __getattr__(self, name: str):  # noqa: ANN204 (isatty, encoding, fileno... of the stream)
+        return getattr(self._real, name)
+
+
+@contextlib.contextmanager
+def _logs_above_the_bar(bar):  # noqa: ANN001, ANN202 (a tqdm bar)
+    """While the bar runs, log lines (autoseg, Prefect, MLflow, warnings) print above it.
+
+    ``sys.stdout``/``sys.stderr`` become line writers that clear and redraw the bar (MLflow's
+    handler and :mod:`warnings` look them up at each write); logging handlers already holding
+    the real streams (Prefect's console handler and its rich console) are pointed at them too.
+    """
+    real = {"stdout": sys.stdout, "stderr": sys.stderr}
+    writers = {name: _AboveTheBar(bar, stream) for name, stream in real.items()}
+    by_stream = {id(real[name]): writers[name] for name in real}
+    moved = []
+    names = list(logging.Logger.manager.loggerDict)
+    for logger in [logging.getLogger(), *(logging.getLogger(n) for n in names)]:
+        for h in getattr(logger, "handlers", []):
+            writer = by_stream.get(id(getattr(h, "stream", None)))
+            if isinstance(h, logging.StreamHandler) and writer is not None:
+                console = getattr(h, "console", None)  # Prefect's rich console writes itself
+                moved.append((h, h.stream, console, getattr(console, "file", None)))
+                h.setStream(writer)
+                if console is not None:
+                    console.file = writer
+    sys.stdout, sys.stderr = writers["stdout"], writers["stderr"]
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr = real["stdout"], real["stderr"]
+        for h, stream, console, file in moved:
+            h.setStream(stream)
+            if console is not None:
+                console.file = file
+        for writer in writers.values():
+            writer.close_line()
 
 
 def _user_errors(command):  # noqa: ANN001, ANN201 (a typer command)
@@ -195,6 +276,14 @@ def run(
             help="write 255 (ignore) into labels where the confidence is below this probability",
         ),
     ] = None,
+    allow_partial_coverage: Annotated[
+        bool,
+        typer.Option(
+            "--allow-partial-coverage",
+            help="run although land cover or elevation covers less than quality.min_coverage "
+            "of a trajectory's footprint (a warning, recorded in run.json)",
+        ),
+    ] = False,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="show Prefect's logs")] = False,
 ) -> None:
     """Label a campaign: project land cover into every frame, refine, evaluate, write outputs."""
@@ -216,7 +305,12 @@ def run(
         _user_error(exc)
     from autoseg.preflight import check_local_rasters, check_refiner
 
-    check_local_rasters(camp)  # a missing or unreadable raster fails now, not after retries
+    coverage_warnings: list[str] = []
+    check_local_rasters(  # a missing or unreadable raster fails now, not after retries
+        camp, allow_partial_coverage=allow_partial_coverage, warnings=coverage_warnings
+    )
+    for warning in coverage_warnings:
+        typer.echo(f"warning: {warning} (--allow-partial-coverage)", err=True)
     check_refiner(choice.name, refiner_options)  # a refiner that cannot start fails once, here
     typer.echo(f"refiner: {choice.name} ({choice.reason})", err=True)
     from flows.campaign import campaign_flow
@@ -226,6 +320,7 @@ def run(
     total = camp.frame_count + sum(len(t.skipped) for t in camp.trajectories)
     with (
         tqdm(total=total, unit="frame", desc=camp.config.name, file=sys.stderr) as bar,
+        _logs_above_the_bar(bar),
         _user_errors_logged_once(),
     ):
         Progress.install(bar)
@@ -242,6 +337,7 @@ def run(
                 refiner_options=refiner_options,
                 dask_address=dask,
                 ignore_below=ignore_below,
+                allow_partial_coverage=allow_partial_coverage,
             )
         except AutosegError as exc:
             _user_error(exc)
@@ -296,8 +392,11 @@ def _print_result(result: dict, out: Path) -> None:
     reused, total = f.get("reused", 0), f["done"] + f["failed"] + f["skipped"]
     typer.echo(
         f"\n{total} frames: {f['done'] - reused} labelled, {reused} reused, {f['failed']} failed, "
-        f"{f['skipped']} skipped"
+        f"{f['skipped']} skipped" + (f", {f['degraded']} degraded" if f.get("degraded") else "")
     )
+    for tid, items in result.get("degraded", {}).items():
+        for item in items[:5]:
+            typer.echo(f"  {tid}/{item['frame']}: degraded, {item['unknown_fraction']:.0%} unknown")
     for tid, failures in result.get("failures", {}).items():
         for item in failures[:5]:
             typer.echo(f"  {tid}/{item['frame']}: {item['reason']}")
@@ -352,6 +451,14 @@ def validate(
     option: Annotated[
         list[str] | None, typer.Option("--option", help="refiner option KEY=VALUE (repeatable)")
     ] = None,
+    allow_partial_coverage: Annotated[
+        bool,
+        typer.Option(
+            "--allow-partial-coverage",
+            help="run although land cover or elevation covers less than quality.min_coverage "
+            "of a trajectory's footprint (a warning, recorded in run.json)",
+        ),
+    ] = False,
 ) -> None:
     """Check a campaign (configuration, pose logs, frames, rasters, refiner) without labelling it."""
     from autoseg.campaign import load_campaign
@@ -361,7 +468,10 @@ def validate(
 
     try:
         camp = load_campaign(campaign)
-        rasters = check_local_rasters(camp)
+        coverage_warnings: list[str] = []
+        rasters = check_local_rasters(
+            camp, allow_partial_coverage=allow_partial_coverage, warnings=coverage_warnings
+        )
         site = area_of_interest(camp)
         for kind in ("landcover", "elevation"):
             cfg = getattr(camp.config.sources, kind)
@@ -382,10 +492,12 @@ def validate(
         check_refiner(choice.name, options)
     typer.echo(f"campaign {camp.config.name}: {site.crs}, {len(camp.trajectories)} trajectories")
     for r in rasters:
-        under = "".join(f", {tid} {f:.0%} of poses" for tid, f in r.coverage.items())
+        under = "".join(f", {tid} {f:.0%} of footprint" for tid, f in r.coverage.items())
         typer.echo(
             f"  {r.kind}: {r.path} ({r.crs}, {r.size[0]}x{r.size[1]}, {r.bands} bands{under})"
         )
+    for warning in coverage_warnings:
+        typer.echo(f"  warning: {warning} (--allow-partial-coverage)")
     if choice is not None:
         typer.echo(f"  refiner {choice.name} starts ({choice.reason})")
     for t in camp.trajectories:

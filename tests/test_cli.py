@@ -274,10 +274,72 @@ def test_validate_reports_pose_coverage_of_each_raster(broken_campaign):
     share = int(line.rsplit("t01_along_river ", 1)[1].split("%")[0])
     assert 35 <= share <= 65  # about the half west of the median pose
     [lc] = [line for line in res.output.splitlines() if line.strip().startswith("landcover:")]
-    assert lc.endswith("t01_along_river 100% of poses)")
+    assert lc.endswith("t01_along_river 100% of footprint)")
 
 
 def test_validate_rejects_a_raster_under_none_of_a_trajectory(broken_campaign):
     _crop_dem_at(broken_campaign, 0.0)  # ends 50 m west of the westernmost pose
     line = _one_line_error(CliRunner().invoke(app, ["validate", str(broken_campaign)]))
     assert "lies under none of the poses of trajectory t01_along_river" in line
+
+
+def test_partial_writes_reach_the_stream_as_whole_lines_with_the_bar_redrawn():
+    import io
+
+    from tqdm import tqdm
+
+    from autoseg.cli import _AboveTheBar
+
+    screen, log = io.StringIO(), io.StringIO()
+    bar = tqdm(total=4, file=screen, desc="c")
+    writer = _AboveTheBar(bar, log)
+    writer.write("2026/12/15 INFO mlflow: Creating ")
+    assert log.getvalue() == ""  # an unfinished line waits
+    writer.write("tables\nWARNING tail")
+    assert log.getvalue() == "2026/12/15 INFO mlflow: Creating tables\n"
+    writer.close_line()
+    assert log.getvalue().splitlines()[1] == "WARNING tail"
+    assert screen.getvalue().count("0/4") >= 3  # drawn, then redrawn after each write
+    bar.close()
+
+
+_PROBE = """
+import logging, sys
+import tasks.runtime as rt
+from autoseg.cli import main
+
+stage = rt.Progress.stage
+def probed(cls, text):
+    stage(text)
+    logging.getLogger("autoseg.probe").warning("probe warning at %s", text)
+rt.Progress.stage = classmethod(probed)
+sys.argv = ["autoseg", *sys.argv[1:]]
+main()
+"""
+
+
+def test_log_lines_of_a_run_are_whole_above_the_bar(tiny_campaign, tmp_path):
+    """A real run: MLflow's INFO (a fresh store) and autoseg warnings never share the bar's line."""
+    import os
+    import re
+
+    env = {**os.environ, "AUTOSEG_HOME": str(tmp_path / "home"), "COLUMNS": "100"}
+    cmd = [sys.executable, "-c", _PROBE, "run", str(tiny_campaign), "-o", str(tmp_path / "o")]
+    res = subprocess.run(
+        [*cmd, "--refiner", "none"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stdout[-3000:]
+    shown = [line.rsplit("\r", 1)[-1] for line in res.stdout.split("\n")]  # what a terminal shows
+    probes = [line for line in shown if "probe warning" in line]
+    prefect_format = re.compile(
+        r"\d\d:\d\d:\d\d\.\d{3} \| WARNING \| autoseg\.probe - probe warning at "
+    )
+    assert len(probes) >= 3 and all(prefect_format.match(line) for line in probes), probes
+    mlflow = [line for line in shown if "INFO mlflow" in line]
+    assert mlflow and all(re.match(r"\d{4}/\d\d/\d\d \d\d:\d\d:\d\d INFO", x) for x in mlflow)
+    assert "4 frames: 4 labelled" in res.stdout
