@@ -300,6 +300,29 @@ def plan(
     return decisions
 
 
+def pending(inbox: Path, ledger: Ledger) -> list[str]:
+    """Why a scan would act now, per campaign folder; empty when it would change nothing.
+
+    Read only and cheap (file stats against the ledger, no hashing, no validation): the check
+    run between scans, so that an unchanged inbox creates no flow run. A folder is pending
+    when its files differ from those the last scan recorded (new, being copied, changed: the
+    scan must see it, twice for readiness) or when it is complete and unchanged but not yet
+    submitted, invalid or given up (the scan would submit it, or retry a failed submission).
+    A folder still missing the same files, and every settled one, is not.
+    """
+    reasons = []
+    for folder in discover(inbox, ledger.path.parent):
+        scan = scan_folder(folder)
+        entry = ledger.entries.get(scan.name)
+        if entry is None or entry.files != scan.files:
+            reasons.append(f"{scan.name}: files changed since the last scan")
+        elif scan.missing and not (scan.marker and "campaign.yaml" in scan.files):
+            continue  # still waiting for the same files
+        elif entry.status not in ("submitted", "invalid", "gave-up"):
+            reasons.append(f"{scan.name}: complete and unchanged, not submitted yet")
+    return reasons
+
+
 def record_submitted(ledger: Ledger, decision: Decision, flow_run_id: str) -> None:
     """Note that ``decision``'s campaign version got flow run ``flow_run_id``."""
     entry = ledger.entry(decision.name)

@@ -165,3 +165,25 @@ def test_corrupt_ledger_is_a_clear_error(tmp_path):
     path.write_text("{not json")
     with pytest.raises(ValueError, match="ledger .* is corrupt"):
         Ledger.load(path)
+
+
+def test_pending_is_empty_once_every_folder_is_settled(tmp_path):
+    from autoseg.inbox import pending
+
+    inbox = tmp_path / "inbox"
+    write_campaign(inbox / "alpha")
+    write_campaign(inbox / "bravo", frames=4, present=1)  # half-copied
+    ledger = Ledger(tmp_path / "state" / "ledger.json")
+    assert pending(inbox, ledger) == [
+        "alpha: files changed since the last scan",
+        "bravo: files changed since the last scan",
+    ]
+    plan(inbox, ledger, validate)  # first scan: both waiting
+    assert pending(inbox, ledger) == ["alpha: complete and unchanged, not submitted yet"]
+    for d in plan(inbox, ledger, validate):  # second scan submits alpha
+        if d.action == "submit":
+            record_submitted(ledger, d, "run-1")
+    assert pending(inbox, ledger) == []  # alpha settled, bravo missing the same frames
+    assert pending(inbox, ledger) == []  # read only: asking again changes nothing
+    write_campaign(inbox / "bravo", frames=4)  # the copy goes on
+    assert pending(inbox, ledger) == ["bravo: files changed since the last scan"]
