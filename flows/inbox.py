@@ -13,6 +13,9 @@ runs), instead of a Completed run with a note.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import time
 from pathlib import Path
 from typing import Literal
 
@@ -26,6 +29,7 @@ from autoseg.campaign import load_campaign
 from autoseg.refine.registry import refiner_choices
 
 CAMPAIGN_DEPLOYMENT = "label-campaign/campaign"
+INBOX_DEPLOYMENT = "campaign-inbox/inbox"
 
 Refiner = Literal[tuple(refiner_choices())]  # type: ignore[valid-type]  # read from the registry
 
@@ -155,3 +159,57 @@ def inbox_flow(
             data=result,
         )
     return Completed(message=f"{len(runs)} campaign run(s) started", data=result)
+
+
+def scan_if_changed(
+    inbox: str, deployment: str = INBOX_DEPLOYMENT, state_dir: str | None = None
+) -> str | None:
+    """Start an inbox scan (a flow run of ``deployment``) only when it would act; its id or None.
+
+    The check is :func:`autoseg.inbox.pending` (file stats against the ledger, no flow run).
+    A started scan carries an idempotency key made of the ledger and the folders' file stats:
+    checks repeated before a worker runs it find that same run instead of creating another.
+    """
+    inbox_dir = Path(inbox).resolve()
+    state = Path(state_dir).resolve() if state_dir else inbox_dir / lib.STATE_DIR
+    ledger_path = state / "ledger.json"
+    reasons = lib.pending(inbox_dir, lib.Ledger.load(ledger_path))
+    if not reasons:
+        return None
+    seen = {p.name: lib.scan_folder(p).files for p in lib.discover(inbox_dir, state)}
+    digest = hashlib.sha256(str(inbox_dir).encode())
+    digest.update(ledger_path.read_bytes() if ledger_path.exists() else b"")
+    digest.update(json.dumps(seen, sort_keys=True).encode())
+    run = run_deployment(
+        deployment,
+        parameters={"inbox": str(inbox_dir), **({"state_dir": str(state)} if state_dir else {})},
+        timeout=0,
+        as_subflow=False,
+        idempotency_key=f"autoseg-inbox-scan:{digest.hexdigest()[:32]}",
+        tags=["inbox"],
+        flow_run_name=f"scan {inbox_dir.name}: " + "; ".join(reasons)[:120],
+    )
+    return str(run.id)
+
+
+def watch_inbox(inbox: str, every_s: float = 120.0, deployment: str = INBOX_DEPLOYMENT) -> None:
+    """Check the inbox every ``every_s`` seconds, starting a scan only when it would act.
+
+    What ``autoseg serve`` runs (process ``inbox-watch``, log ``HOME/logs/inbox-watch.log``);
+    a check that fails (API down, inbox missing) is printed and tried again next time.
+    """
+    while True:
+        try:
+            run_id = scan_if_changed(inbox, deployment)
+        except Exception as exc:  # noqa: BLE001 (a watcher keeps watching; the log says why)
+            print(f"inbox check failed: {type(exc).__name__}: {exc}", flush=True)
+        else:
+            if run_id:
+                print(f"inbox changed: scan flow run {run_id}", flush=True)
+        time.sleep(every_s)
+
+
+if __name__ == "__main__":  # python -m flows.inbox INBOX [EVERY_S]
+    import sys
+
+    watch_inbox(sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else 120.0)

@@ -114,3 +114,35 @@ def test_ledger_lost_still_no_duplicate_run(api, tmp_path):
     assert first["submitted"]["delta"] == again["submitted"]["delta"]
     names = [r.parameters["campaign"].rsplit("/", 1)[-1] for r in campaign_runs(api)]
     assert names.count("delta") == 1
+
+
+def test_an_unchanged_inbox_creates_no_scan_runs(api, tmp_path):
+    """Checks between scans: a scan run only when the inbox changed, and one per change."""
+    from prefect.client.orchestration import get_client
+
+    from flows.inbox import inbox_flow, scan_if_changed
+
+    with get_client(sync_client=True) as client:
+        flow_id = client.create_flow_from_name("campaign-inbox")
+        scans = client.create_deployment(flow_id, name="inbox")
+    inbox, out = tmp_path / "inbox", tmp_path / "out"
+    write_campaign(inbox / "echo")
+
+    first = scan_if_changed(str(inbox))  # new folder: a scan run
+    assert first is not None
+    assert scan_if_changed(str(inbox)) == first  # checked again before a worker ran it
+    assert len(campaign_runs(scans)) == 1
+
+    # the worker runs scans (here: the flow in-process): waiting, then submitted
+    inbox_flow(str(inbox), str(out), refiner="none")
+    assert scan_if_changed(str(inbox)) not in (None, first)  # complete: the submitting scan
+    inbox_flow(str(inbox), str(out), refiner="none")
+    assert scan_if_changed(str(inbox)) is None  # settled: two checks, no run
+    assert scan_if_changed(str(inbox)) is None
+    assert len(campaign_runs(scans)) == 2
+
+    write_campaign(inbox / "foxtrot")  # a new campaign arrives
+    assert scan_if_changed(str(inbox)) is not None
+    runs = campaign_runs(scans)
+    assert len(runs) == 3 and all(r.parameters["inbox"] == str(inbox) for r in runs)
+    assert all("inbox" in r.tags and r.state.is_scheduled() for r in runs)
