@@ -581,8 +581,12 @@ def serve(
         Path | None, typer.Option(help="outputs of inbox runs (default HOME/outputs)")
     ] = None,
     inbox_cron: Annotated[
-        str, typer.Option(help="the inbox flow's cron schedule (UTC)")
-    ] = "*/2 * * * *",
+        str, typer.Option(help="the inbox deployment's safety-scan cron schedule (UTC)")
+    ] = "0 3 * * *",
+    inbox_every: Annotated[
+        float,
+        typer.Option(min=0.0, help="seconds between inbox checks (a scan run only on change)"),
+    ] = 120.0,
     worker: Annotated[bool, typer.Option(help="start a process worker")] = True,
 ) -> None:
     """Start Prefect (server, worker, deployments), MLflow and the dashboard; Ctrl-C stops all."""
@@ -598,6 +602,7 @@ def serve(
         inbox=inbox,
         outputs=outputs,
         inbox_cron=inbox_cron,
+        inbox_every_s=inbox_every,
         worker=worker,
     )
     try:

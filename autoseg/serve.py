@@ -51,7 +51,9 @@ class StackConfig:
         pool: the work pool (as in prefect.yaml's ``AUTOSEG_POOL``).
         inbox: folder the scheduled inbox flow scans (default ``HOME/inbox``).
         outputs: where inbox-started campaign runs write (default ``HOME/outputs``).
-        inbox_cron: the inbox flow's schedule.
+        inbox_cron: the inbox deployment's schedule, a safety scan (daily by default); scans
+            otherwise come from the ``inbox-watch`` process, only when the inbox changed.
+        inbox_every_s: how often ``inbox-watch`` checks the inbox (0: no watcher).
         worker: start a worker.
         deploy: apply the deployments.
         dashboard: start the review dashboard.
@@ -67,7 +69,8 @@ class StackConfig:
     pool: str = "autoseg"
     inbox: Path | None = None
     outputs: Path | None = None
-    inbox_cron: str = "*/2 * * * *"
+    inbox_cron: str = "0 3 * * *"
+    inbox_every_s: float = 120.0
     worker: bool = True
     deploy: bool = True
     dashboard: bool = True
@@ -296,6 +299,9 @@ class Stack:
                     raise StackError(
                         f"deploying failed ({done.returncode}):\n{done.stderr[-3000:]}"
                     )
+            if c.deploy and c.inbox_every_s > 0:  # scans only when the inbox changed
+                watch = ["-m", "flows.inbox", env["AUTOSEG_INBOX"], str(c.inbox_every_s)]
+                self._spawn("inbox-watch", [sys.executable, *watch], env)
             if c.worker:
                 self._spawn(
                     "worker",
@@ -320,7 +326,9 @@ class Stack:
     def stop(self, timeout_s: float = 20.0) -> None:
         """Stop every child (worker first) and wait for it; nothing is left running."""
         order = [
-            n for n in ("worker", "dashboard", "mlflow-server", "prefect-server") if n in self.procs
+            n
+            for n in ("inbox-watch", "worker", "dashboard", "mlflow-server", "prefect-server")
+            if n in self.procs
         ]
         order += [n for n in self.procs if n not in order]
         for name in order:
@@ -401,7 +409,8 @@ def serve(config: StackConfig, echo=print) -> None:  # noqa: ANN001 (a print-lik
         env = stack.environment()
         for name, url in stack.urls().items():
             echo(f"{name + ':':<13} {url}")
-        echo(f"{'inbox:':<13} {env['AUTOSEG_INBOX']}  (scanned on '{config.inbox_cron}', UTC)")
+        every = f"checked every {config.inbox_every_s:g} s, scanned when changed"
+        echo(f"{'inbox:':<13} {env['AUTOSEG_INBOX']}  ({every}; '{config.inbox_cron}' UTC)")
         echo(f"{'outputs:':<13} {env['AUTOSEG_OUTPUTS']}")
         echo("Press Ctrl-C to stop.")
         while not stop.wait(1.0):

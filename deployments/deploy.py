@@ -40,7 +40,7 @@ def defaults(env: Mapping[str, str]) -> dict[str, str]:
         "AUTOSEG_INBOX": str(home / "inbox"),
         "AUTOSEG_OUTPUTS": str(home / "outputs"),
         "AUTOSEG_POOL": "autoseg",
-        "AUTOSEG_INBOX_CRON": "*/2 * * * *",
+        "AUTOSEG_INBOX_CRON": "0 3 * * *",
     }
     values.update({k: v for k, v in env.items() if v != ""})
     return values

@@ -4,7 +4,7 @@
 #   prefect --no-prompt deploy --all --prefect-file deployments/prefect.yaml   (from the repository root)
 # `{{ $VAR }}` is read from the environment when deploying; deployments/deploy.py supplies defaults
 # (AUTOSEG_ROOT = the repository, AUTOSEG_INBOX = $AUTOSEG_HOME/inbox, AUTOSEG_OUTPUTS =
-# $AUTOSEG_HOME/outputs, AUTOSEG_POOL = autoseg, AUTOSEG_INBOX_CRON = "*/2 * * * *").
+# $AUTOSEG_HOME/outputs, AUTOSEG_POOL = autoseg, AUTOSEG_INBOX_CRON = "0 3 * * *").
 # See docs/operations.md.
 name: autoseg
 prefect-version: 3.9.4
@@ -50,6 +50,8 @@ deployments:
       name: "{{ $AUTOSEG_POOL }}"
       work_queue_name: default
       job_variables: {}
+    # a daily safety scan only: `autoseg serve`'s inbox-watch process (python -m flows.inbox)
+    # checks the inbox every 2 minutes and starts a scan run only when it changed
     schedules:
       - cron: "{{ $AUTOSEG_INBOX_CRON }}"
         timezone: UTC
