@@ -374,6 +374,8 @@ class FrameOutcome:
     timings: dict[str, float] = field(default_factory=dict)
     confidence_histogram: list[list[int]] | None = None
     restored: list[int] = field(default_factory=list)
+    #: the pose the frame was labelled with (:func:`pose_record`); None for older records
+    pose: dict | None = None
 
     def matrices(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The confusion matrices as arrays (None without ground truth)."""
@@ -398,6 +400,26 @@ def _read_truth(frame: Frame, lut: np.ndarray, shape: tuple[int, int]) -> np.nda
             f"{shape[1]}x{shape[0]}; labels must be in the raw frame geometry"
         )
     return lut[truth]
+
+
+def pose_record(frame: Frame, pose: FramePose) -> dict:
+    """The pose a frame is labelled with, for its record (JSON-friendly).
+
+    ``time`` is the frame's frames.csv timestamp in seconds (the pose log is read at it plus
+    the trajectory's ``time_offset_s``), ``lat``/``lon`` in degrees (WGS84), ``alt`` the
+    orthometric height in metres (the altitude datum resolved), the quaternions ``[w, x, y,
+    z]``: ``q_ned_body`` interpolated from poses.csv, ``q_body_cam`` from gimbal.csv (None:
+    the fixed mount rotation).
+    """
+    q_cam = getattr(pose, "q_body_cam", None)
+    return {
+        "time": float(frame.timestamp),
+        "lat": float(pose.lat),
+        "lon": float(pose.lon),
+        "alt": float(pose.height),
+        "q_ned_body": [float(v) for v in pose.q_ned_body],
+        "q_body_cam": None if q_cam is None else [float(v) for v in q_cam],
+    }
 
 
 def label_frames(
@@ -468,6 +490,7 @@ def label_frames(
                     result.timings,
                     hist,
                     list(result.restored),
+                    pose=pose_record(frame, pose),
                 )
                 write_json(record, {**asdict(outcome), "fingerprint": fingerprint})
             except Exception as exc:  # one bad frame never stops the batch

@@ -196,3 +196,27 @@ def test_confidence_maps_are_written_informative_and_ignore_below_blanks_labels(
     high = right[180:].sum() / max(right[180:].sum() + wrong[180:].sum(), 1)
     lowacc = right[:120].sum() / max(right[:120].sum() + wrong[:120].sum(), 1)
     assert high > lowacc + 0.2  # confident pixels are right far more often
+
+
+def test_the_frame_record_holds_the_pose_it_was_labelled_with(setup, tmp_path):
+    camp, traj, poses, make = setup
+    layout = OutputLayout(tmp_path)
+    frames = traj.frames[:2]
+    with make("none") as labeler:
+        first = label_frames(
+            labeler, traj.id, frames, poses[:2], layout, truth_lut=None, fingerprint="p"
+        )
+        again = label_frames(
+            labeler, traj.id, frames, poses[:2], layout, truth_lut=None, fingerprint="p"
+        )
+    assert [o.status for o in again] == ["reused", "reused"]  # a record with a pose is reused
+    for frame, pose, outcome in zip(frames, poses[:2], first, strict=True):
+        record = json.loads(layout.record(traj.id, frame.stem).read_text())["pose"]
+        assert record == outcome.pose
+        assert record["time"] == frame.timestamp
+        assert (record["lat"], record["lon"], record["alt"]) == (pose.lat, pose.lon, pose.height)
+        np.testing.assert_allclose(record["q_ned_body"], pose.q_ned_body)
+        assert abs(np.linalg.norm(record["q_ned_body"]) - 1) < 1e-9
+        assert record["q_body_cam"] is None  # the tiny campaign has no gimbal.csv
+    assert poses[0].lat != poses[1].lat or poses[0].lon != poses[1].lon  # each frame its own
+    assert again[1].pose == first[1].pose
