@@ -372,6 +372,23 @@ class RefinementConfig(_Strict):
         return self
 
 
+class QualityConfig(_Strict):
+    """When rasters too thin under the flights refuse a run, and when a frame counts as degraded.
+
+    Attributes:
+        min_coverage: the least fraction of each trajectory's ground footprint (poses +-
+            ``footprint_m``) with valid land cover and elevation; below it ``validate`` and the
+            run refuse (``--allow-partial-coverage``: a warning recorded in ``run.json``).
+        footprint_m: half-side of the square around each pose sampled for that coverage.
+        max_unknown_fraction: a frame whose projected label is unknown (255) on more than this
+            fraction of its ground (non-sky) pixels is reported as degraded.
+    """
+
+    min_coverage: float = Field(default=0.9, ge=0.0, le=1.0)
+    footprint_m: float = Field(default=500.0, gt=0)
+    max_unknown_fraction: float = Field(default=0.3, ge=0.0, le=1.0)
+
+
 class CampaignConfig(_Strict):
     """The whole ``campaign.yaml``."""
 
@@ -383,6 +400,7 @@ class CampaignConfig(_Strict):
     labels: LabelsConfig | None = None
     terrain: TerrainConfig = TerrainConfig()
     refinement: RefinementConfig = RefinementConfig()
+    quality: QualityConfig = QualityConfig()
     synth: dict[str, Any] | None = Field(default=None, description="generator provenance")
 
 

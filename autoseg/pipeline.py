@@ -29,6 +29,9 @@ from autoseg.geo.utm import MapFrame
 from autoseg.layout import OutputLayout
 from autoseg.metrics import IGNORE, confidence_histogram, confusion_matrix
 from autoseg.outputs import (
+    OutputFullError,
+    files_bytes,
+    is_out_of_space,
     overlay,
     read_label_png,
     write_json,
@@ -36,7 +39,7 @@ from autoseg.outputs import (
     write_png_gray,
     write_png_rgb,
 )
-from autoseg.refine.regions import Protection, frame_regions, horizon_band, protect
+from autoseg.refine.regions import SKY, Protection, frame_regions, horizon_band, protect
 from autoseg.refine.registry import (
     LabelRefiner,
     RefinerChoice,
@@ -374,6 +377,9 @@ class FrameOutcome:
     timings: dict[str, float] = field(default_factory=dict)
     confidence_histogram: list[list[int]] | None = None
     restored: list[int] = field(default_factory=list)
+    #: share of the ground (non-sky) pixels whose projected label is unknown (255): land cover
+    #: or elevation missing under the view; None for records of older runs
+    unknown_fraction: float | None = None
     #: the pose the frame was labelled with (:func:`pose_record`); None for older records
     pose: dict | None = None
 
@@ -400,6 +406,26 @@ def _read_truth(frame: Frame, lut: np.ndarray, shape: tuple[int, int]) -> np.nda
             f"{shape[1]}x{shape[0]}; labels must be in the raw frame geometry"
         )
     return lut[truth]
+
+
+def unknown_fraction(projected: np.ndarray, regions: np.ndarray | None) -> float:
+    """Share of the non-sky pixels of ``projected`` that are unknown (255); 0 if all is sky."""
+    ground = np.ones(projected.shape, bool) if regions is None else regions != SKY
+    n = int(np.count_nonzero(ground))
+    if n == 0:
+        return 0.0
+    return float(np.count_nonzero((projected == classes.UNKNOWN) & ground) / n)
+
+
+def frame_files(layout: OutputLayout, trajectory: str, stem: str) -> list:
+    """The files one finished frame leaves under ``layout`` (its record last)."""
+    return [
+        layout.projected(trajectory, stem),
+        layout.labels(trajectory, stem),
+        layout.confidence(trajectory, stem),
+        layout.overlay(trajectory, stem),
+        layout.record(trajectory, stem),
+    ]
 
 
 def pose_record(frame: Frame, pose: FramePose) -> dict:
@@ -437,12 +463,19 @@ def label_frames(
 
     A frame is finished when its record (``frames/<stem>.json``, written last and atomically)
     carries the same settings ``fingerprint``. Errors in one frame are recorded in its outcome
-    (``status="failed"``) and the batch goes on.
+    (``status="failed"``) and the batch goes on, except a full output folder: the frame's partial
+    outputs are removed and :class:`autoseg.outputs.OutputFullError` stops the batch (the
+    frames finished keep their records).
+
+    Raises:
+        OutputFullError: a write failed with ENOSPC / EDQUOT; it names ``layout.root`` and the
+            space the frames left need (from the bytes of the frames written so far).
     """
     scheme = labeler.scheme
     n = scheme.num_classes
     outcomes: list[FrameOutcome] = []
-    for frame, pose in zip(frames, poses, strict=True):
+    written_bytes = written_frames = 0
+    for i, (frame, pose) in enumerate(zip(frames, poses, strict=True)):
         record = layout.record(trajectory, frame.stem)
         outcome: FrameOutcome | None = None
         if record.exists():
@@ -490,10 +523,22 @@ def label_frames(
                     result.timings,
                     hist,
                     list(result.restored),
+                    unknown_fraction(result.projected, result.regions),
                     pose=pose_record(frame, pose),
                 )
                 write_json(record, {**asdict(outcome), "fingerprint": fingerprint})
+                written_bytes += files_bytes(frame_files(layout, trajectory, frame.stem))
+                written_frames += 1
             except Exception as exc:  # one bad frame never stops the batch
+                if is_out_of_space(exc):  # not the frame's fault: stop, keep what finished
+                    for path in frame_files(layout, trajectory, frame.stem):
+                        path.unlink(missing_ok=True)  # a partial frame, and room for records
+                    raise OutputFullError(
+                        layout.root,
+                        written_bytes / written_frames if written_frames else 0.0,
+                        len(frames) - i,
+                        sum(o.status != "failed" for o in outcomes),
+                    ) from exc
                 reason = f"{frame.path}: {type(exc).__name__}: {exc}"
                 outcome = FrameOutcome(trajectory, frame.stem, "failed", reason)
                 outcome.timings["traceback"] = traceback.format_exc(limit=3)  # type: ignore[assignment]

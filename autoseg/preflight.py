@@ -33,34 +33,92 @@ class RasterInfo:
     crs: str
     size: tuple[int, int]
     bands: int
-    #: trajectory id -> fraction of its poses over the raster's extent (land cover, elevation)
+    #: trajectory id -> fraction of its ground footprint with valid data (land cover, elevation)
     coverage: dict[str, float] = field(default_factory=dict)
 
 
-def _pose_coverage(campaign: Campaign, ds: rasterio.io.DatasetReader) -> dict[str, float]:
-    """Fraction of each trajectory's poses (WGS84) that lie inside ``ds``'s extent."""
+#: poses sampled per trajectory for the footprint coverage (evenly spaced; all when fewer)
+MAX_POSES_SAMPLED = 200
+#: footprint samples per pose: a GRID x GRID square of half-side ``quality.footprint_m``
+GRID = 5
+
+
+def _footprint_points(campaign: Campaign, lat: np.ndarray, lon: np.ndarray) -> tuple:
+    """WGS84 points of the footprint squares around the poses (``quality.footprint_m``)."""
+    from autoseg.site import campaign_map_frame
+
+    keep = np.unique(np.linspace(0, len(lat) - 1, min(MAX_POSES_SAMPLED, len(lat))).astype(int))
+    frame = campaign_map_frame(campaign)
+    e, n = frame.to_map(np.asarray(lat)[keep], np.asarray(lon)[keep])
+    r = campaign.config.quality.footprint_m
+    offsets = np.linspace(-r, r, GRID)
+    de, dn = np.meshgrid(offsets, offsets)
+    pe = (e[:, None] + de.ravel()[None, :]).ravel()
+    pn = (n[:, None] + dn.ravel()[None, :]).ravel()
+    plat, plon = frame.to_geographic(pe, pn)
+    return np.asarray(plon), np.asarray(plat)
+
+
+def _band(ds: rasterio.io.DatasetReader, kind: str) -> int:
+    """The band holding the layer: land cover's ``label`` band (Dynamic World layout) or 1."""
+    if kind == "landcover" and "label" in ds.descriptions:
+        return ds.descriptions.index("label") + 1
+    return 1
+
+
+def footprint_coverage(
+    campaign: Campaign, ds: rasterio.io.DatasetReader, kind: str
+) -> dict[str, float]:
+    """Fraction of each trajectory's ground footprint where ``ds`` holds valid data.
+
+    The footprint is a square of half-side ``quality.footprint_m`` around each pose (up to
+    :data:`MAX_POSES_SAMPLED` poses, :data:`GRID` x :data:`GRID` points each); a point is valid
+    inside the raster's extent, not its nodata, and finite.
+    """
     to_raster = Transformer.from_crs("EPSG:4326", ds.crs, always_xy=True)
     b = ds.bounds
+    band = _band(ds, kind)
     out = {}
     for t in campaign.trajectories:
-        x, y = to_raster.transform(np.asarray(t.poses.lon), np.asarray(t.poses.lat))
-        inside = (x >= b.left) & (x <= b.right) & (y >= b.bottom) & (y <= b.top)
-        out[t.id] = float(np.mean(inside)) if len(inside) else 0.0
+        if not len(t.poses.lat):
+            out[t.id] = 0.0
+            continue
+        lon, lat = _footprint_points(campaign, t.poses.lat, t.poses.lon)
+        x, y = to_raster.transform(lon, lat)
+        x, y = np.asarray(x), np.asarray(y)
+        inside = (x > b.left) & (x < b.right) & (y > b.bottom) & (y < b.top)
+        valid = np.zeros(len(x), dtype=bool)
+        if inside.any():
+            values = np.array(
+                [v[0] for v in ds.sample(zip(x[inside], y[inside], strict=True), indexes=band)],
+                dtype=np.float64,
+            )
+            ok = np.isfinite(values)
+            if ds.nodata is not None and np.isfinite(ds.nodata):
+                ok &= values != ds.nodata
+            valid[inside] = ok
+        out[t.id] = float(np.mean(valid))
     return out
 
 
-def check_local_rasters(campaign: Campaign) -> list[RasterInfo]:
+def check_local_rasters(
+    campaign: Campaign, *, allow_partial_coverage: bool = False, warnings: list[str] | None = None
+) -> list[RasterInfo]:
     """Open every local raster of ``campaign.yaml``'s ``sources``; check its CRS and coverage.
 
-    Land cover and elevation must lie under some of every trajectory's poses (the flight path;
-    views reach farther, which the terrain's coverage in ``terrain.json`` reports); a trajectory
-    flown entirely outside a raster cannot be labelled.
+    Land cover and elevation must hold valid data (inside the extent, not nodata) under at least
+    ``quality.min_coverage`` of every trajectory's ground footprint (:func:`footprint_coverage`);
+    below it, labels there would be unknown. ``allow_partial_coverage`` turns that refusal into a
+    warning appended to ``warnings`` (the run records it in ``run.json``); a trajectory with no
+    valid data at all is refused either way.
 
     Raises:
-        RasterReadError: a raster does not exist, cannot be read, has no CRS, or lies under none
-            of a trajectory's poses; the message names the ``sources.<layer>`` entry and the fix.
+        RasterReadError: a raster does not exist, cannot be read, has no CRS, or covers too little
+            of a trajectory's footprint; the message names the ``sources.<layer>`` entry, the
+            coverage and the fix.
     """
     infos = []
+    quality = campaign.config.quality
     for kind in LAYERS:
         cfg = getattr(campaign.config.sources, kind, None)
         if cfg is None or cfg.provider != "local" or not cfg.path:
@@ -75,7 +133,9 @@ def check_local_rasters(campaign: Campaign) -> list[RasterInfo]:
         try:
             with rasterio.open(path) as ds:
                 crs, size, bands = ds.crs, (ds.width, ds.height), ds.count
-                coverage = _pose_coverage(campaign, ds) if crs and kind != "imagery" else {}
+                coverage = (
+                    footprint_coverage(campaign, ds, kind) if crs and kind != "imagery" else {}
+                )
         except RasterioIOError as exc:
             raise RasterReadError(
                 f"{kind} raster {path} cannot be read ({one_line(exc)}); it must be a GeoTIFF/COG "
@@ -89,10 +149,25 @@ def check_local_rasters(campaign: Campaign) -> list[RasterInfo]:
         outside = [tid for tid, f in coverage.items() if f == 0.0]
         if outside:
             raise RasterReadError(
-                f"{kind} raster {path} lies under none of the poses of trajectory "
+                f"{kind} raster {path} holds no valid data under the footprint of trajectory "
                 f"{', '.join(outside)}; give a raster that covers the flights ({where}) or leave "
                 "the trajectory out (--trajectory)"
             )
+        thin = {tid: f for tid, f in coverage.items() if f < quality.min_coverage}
+        if thin:
+            what = ", ".join(f"{tid} {f:.1%}" for tid, f in thin.items())
+            msg = (
+                f"{kind} raster {path} holds valid data under only {what} of the trajectory's "
+                f"footprint (poses +-{quality.footprint_m:g} m; quality.min_coverage is "
+                f"{quality.min_coverage:.0%}): labels there would be unknown"
+            )
+            if not allow_partial_coverage:
+                raise RasterReadError(
+                    f"{msg}; give a raster that covers the flights ({where}), lower "
+                    "quality.min_coverage, or pass --allow-partial-coverage"
+                )
+            if warnings is not None:
+                warnings.append(msg)
         infos.append(RasterInfo(kind, path, crs.to_string(), size, bands, coverage))
     return infos
 

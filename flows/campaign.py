@@ -27,8 +27,8 @@ from pydantic import Field
 from autoseg.campaign import Campaign, campaign_root, manifest_hash
 from autoseg.config import CampaignConfig, with_source_overrides
 from autoseg.layout import OutputLayout
-from autoseg.outputs import remove_stale_temporaries, write_json
-from autoseg.pipeline import LabelSettings
+from autoseg.outputs import OutputFullError, files_bytes, remove_stale_temporaries, write_json
+from autoseg.pipeline import LabelSettings, frame_files
 from autoseg.preflight import check_local_rasters, check_refiner
 from autoseg.refine.registry import refiner_choices, resolve_refiner
 from autoseg.safety import (
@@ -117,6 +117,7 @@ def campaign_flow(
     sources: dict | None = None,
     dask_address: str | None = None,
     ignore_below: Annotated[float | None, Field(ge=0.0, le=1.0)] = None,
+    allow_partial_coverage: bool = False,
 ) -> dict:
     """Label a field campaign's thermal frames and evaluate them against ground truth.
 
@@ -141,6 +142,9 @@ def campaign_flow(
         ignore_below: write 255 (ignore) into the labels where the confidence map is below this
             probability; metrics stay those of the full labels (``confidence/<stem>.png`` and
             the coverage curve say what ignoring costs).
+        allow_partial_coverage: run although land cover or elevation covers less than
+            ``quality.min_coverage`` of a trajectory's footprint; the warning goes to the log and
+            ``run.json`` (``coverage_warnings``).
     """
     logger = get_run_logger()
     campaign_dir = str(campaign_root(campaign))
@@ -172,6 +176,7 @@ def campaign_flow(
             sources=sources,
             dask_address=dask_address,
             ignore_below=ignore_below,
+            allow_partial_coverage=allow_partial_coverage,
         )
 
 
@@ -214,6 +219,36 @@ def _close_dead_run(previous: dict | None, logger: Any) -> None:
             logger.warning("could not close Prefect flow run %s: %s", flow_run_id, exc)
 
 
+def _output_full(exc: OutputFullError, camp: Campaign, out_dir: Path) -> OutputFullError:
+    """The campaign-wide :class:`OutputFullError`; ``metrics.json`` lists the finished frames.
+
+    The frames' own records (``<trajectory>/frames/<stem>.json``) are already on disk; this adds
+    ``OUT/metrics.json`` with the finished frames and the error (small: it usually fits once
+    the partial frame is removed; if not, the error says so).
+    """
+    layout = OutputLayout(out_dir)
+    finished = {
+        t.id: [f.stem for f in t.frames if layout.record(t.id, f.stem).exists()]
+        for t in camp.trajectories
+    }
+    done = sum(len(v) for v in finished.values())
+    written = sum(
+        files_bytes(frame_files(layout, tid, stem))
+        for tid, stems in finished.items()
+        for stem in stems
+    )
+    per_frame = written / done if done else exc.bytes_per_frame
+    full = OutputFullError(out_dir, per_frame, camp.frame_count - done, done)
+    try:
+        write_json(
+            layout.metrics,
+            {"stopped": str(full), "frames": {"done": done}, "finished": finished},
+        )
+    except OSError as write_error:  # not even that fits: the frame records are what is left
+        full.args = (f"{full}; {layout.metrics} could not be written either ({write_error})",)
+    return full
+
+
 def _label_campaign(
     *,
     lock: OutputLock,
@@ -232,6 +267,7 @@ def _label_campaign(
     sources: dict | None,
     dask_address: str | None,
     ignore_below: float | None,
+    allow_partial_coverage: bool = False,
 ) -> dict:
     """The body of :func:`campaign_flow`, run while it holds the output folder's lock."""
     ids = [t.id for t in camp.trajectories]
@@ -246,8 +282,13 @@ def _label_campaign(
     if refiner == "sam":  # SAM's masks are cached apart from the vote (see docs/sam.md)
         options.setdefault("cache_dir", str(runtime.cache_dir() / "sam-masks"))
     runtime.Progress.stage("checking rasters")
+    coverage_warnings: list[str] = []
     if not sources:  # overridden layers are checked by their providers
-        check_local_rasters(camp)  # a missing raster fails here, once, not after retries
+        check_local_rasters(  # a missing raster fails here, once, not after retries
+            camp, allow_partial_coverage=allow_partial_coverage, warnings=coverage_warnings
+        )
+    for warning in coverage_warnings:
+        logger.warning("%s (--allow-partial-coverage)", warning)
     runtime.Progress.stage(f"loading the refiner ({refiner})")
     check_refiner(refiner, options)  # a refiner that cannot start fails once, before any frame
     runtime.Progress.stage("preparing terrain")
@@ -319,6 +360,8 @@ def _label_campaign(
             )
         result = report_campaign_task(str(out_dir), class_set, refiner, summaries)
         status = "FINISHED"
+    except OutputFullError as exc:  # the campaign's figures, the records that still fit
+        raise _output_full(exc, camp, out_dir) from exc
     finally:
         if parent and status == "FAILED":
             tracking.end_run(parent, status)
@@ -347,6 +390,7 @@ def _label_campaign(
         "config": json.loads(config.model_dump_json()),
         "vertical_datum": camp.vertical_datum(),  # the geoid grid (or constant N) used
         "terrain_info": json.loads((Path(terrain_dir) / "terrain.json").read_text()),
+        "coverage_warnings": coverage_warnings,  # --allow-partial-coverage let these through
     }
     write_json(layout.run_record, redact(run_record))  # URLs lose userinfo and query strings
     write_json(layout.metrics, redact(result))

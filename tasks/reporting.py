@@ -91,6 +91,12 @@ def report_trajectory_task(
     acc = accumulate(results, scheme.num_classes)
     done = [o for o in results if o.status in ("done", "reused")]
     failed = [o for o in results if o.status == "failed"]
+    limit = runtime.campaign(campaign_dir).config.quality.max_unknown_fraction
+    degraded = [
+        {"frame": o.stem, "unknown_fraction": round(o.unknown_fraction, 4)}
+        for o in done
+        if o.unknown_fraction is not None and o.unknown_fraction > limit
+    ]
     summary: dict = {
         "trajectory": trajectory_id,
         "class_set": class_set,
@@ -100,8 +106,11 @@ def report_trajectory_task(
             "failed": len(failed),
             "skipped": len(skipped),
             "with_ground_truth": acc["refined"].frames,
+            "degraded": len(degraded),  # done, but unknown on > quality.max_unknown_fraction
         },
         "failures": [{"frame": o.stem, "reason": o.reason} for o in failed] + skipped,
+        "degraded": degraded,
+        "max_unknown_fraction": limit,
     }
     with_truth = [o for o in done if o.confusion_refined is not None]
     if with_truth:
@@ -180,9 +189,11 @@ def report_campaign_task(
         "refiner": refiner,
         "frames": {
             k: sum(t["frames"].get(k, 0) for t in trajectories)
-            for k in ("done", "reused", "failed", "skipped", "with_ground_truth")
+            for k in ("done", "reused", "failed", "skipped", "with_ground_truth", "degraded")
         },
         "failures": {t["trajectory"]: t["failures"] for t in trajectories if t["failures"]},
+        #: frames labelled with more unknown ground than quality.max_unknown_fraction
+        "degraded": {t["trajectory"]: t["degraded"] for t in trajectories if t.get("degraded")},
     }
     with_truth = {t["trajectory"]: t for t in trajectories if "confusion" in t}
     for kind in ("projected", "refined"):

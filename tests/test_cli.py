@@ -268,8 +268,10 @@ def _crop_dem_at(campaign, fraction_of_poses: float) -> None:
 
 def test_validate_reports_pose_coverage_of_each_raster(broken_campaign):
     _crop_dem_at(broken_campaign, 0.5)
-    res = CliRunner().invoke(app, ["validate", str(broken_campaign)], terminal_width=250)
+    args = ["validate", str(broken_campaign), "--allow-partial-coverage"]  # < 90 %: a warning
+    res = CliRunner().invoke(app, args, terminal_width=250)
     assert res.exit_code == 0, res.output
+    assert "warning: elevation raster" in res.output
     [line] = [line for line in res.output.splitlines() if line.strip().startswith("elevation:")]
     share = int(line.rsplit("t01_along_river ", 1)[1].split("%")[0])
     assert 35 <= share <= 65  # about the half west of the median pose
@@ -280,7 +282,7 @@ def test_validate_reports_pose_coverage_of_each_raster(broken_campaign):
 def test_validate_rejects_a_raster_under_none_of_a_trajectory(broken_campaign):
     _crop_dem_at(broken_campaign, 0.0)  # ends 50 m west of the westernmost pose
     line = _one_line_error(CliRunner().invoke(app, ["validate", str(broken_campaign)]))
-    assert "lies under none of the poses of trajectory t01_along_river" in line
+    assert line.startswith("error: elevation raster") and "t01_along_river" in line
 
 
 def test_partial_writes_reach_the_stream_as_whole_lines_with_the_bar_redrawn():
