@@ -9,7 +9,7 @@ OUT/<trajectory>/projected/<stem>.png raw projection, palette PNG of class ids (
 OUT/<trajectory>/labels/<stem>.png    refined labels, palette PNG of class ids
 OUT/<trajectory>/confidence/<stem>.png estimated probability (x 255, greyscale) that the label is right
 OUT/<trajectory>/overlays/<stem>.png  thermal frame with the refined labels blended
-OUT/<trajectory>/frames/<stem>.json   per-frame record (written last: the frame is finished)
+OUT/<trajectory>/frames/<stem>.json   per-frame record: pose used, confusion, timings (written last)
 OUT/<trajectory>/metrics.json         the trajectory's metrics (when ground truth exists)
 OUT/<trajectory>/per_frame_miou.png   mIoU along the trajectory
 OUT/<trajectory>/samples.png          thermal | projected | refined | truth for sample frames
