@@ -386,7 +386,7 @@ def files_bytes(paths: Sequence[str | Path]) -> int:
 
 
 def _mb(n: float) -> str:
-    return f"{n / 1e6:.1f} MB"
+    return f"{n / 1e6:.2f} MB"
 
 
 class OutputFullError(AutosegError):

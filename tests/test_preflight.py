@@ -125,6 +125,11 @@ def test_with_the_flag_the_run_records_the_warning_and_lists_degraded_frames(
     degraded = metrics["degraded"]["t01_along_river"]
     assert metrics["frames"]["degraded"] == len(degraded) == 4
     assert all(d["unknown_fraction"] > 0.3 for d in degraded)
+    print(  # the figures of docs/reliability.md (pytest -s)
+        f"\nFIGURES degraded: {len(degraded)}/4 frames, unknown "
+        f"{[d['unknown_fraction'] for d in degraded]}, refined mIoU "
+        f"{metrics.get('refined', {}).get('dataset_miou')}"
+    )
     for d in degraded:  # the per-frame record carries the same fraction
         record = json.loads((out / "t01_along_river/frames" / f"{d['frame']}.json").read_text())
         assert record["unknown_fraction"] == pytest.approx(d["unknown_fraction"], abs=1e-4)
@@ -141,6 +146,12 @@ def test_intact_rasters_leave_no_frame_degraded(tiny_campaign, tmp_path, monkeyp
     assert res.exit_code == 0, res.output
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"]["degraded"] == 0 and metrics["degraded"] == {}
+    fractions = [
+        json.loads(r.read_text())["unknown_fraction"]
+        for r in (out / "t01_along_river/frames").glob("*.json")
+    ]
+    print(f"\nFIGURES intact: unknown {sorted(fractions)}, refined mIoU "
+          f"{metrics['refined']['dataset_miou']}")  # fmt: skip
     for rec in (out / "t01_along_river/frames").glob("*.json"):
         assert json.loads(rec.read_text())["unknown_fraction"] < 0.3
 
@@ -191,6 +202,7 @@ def test_a_full_output_folder_stops_with_one_error_and_keeps_finished_frames(
         needed = float(line.split("about ")[1].split(" MB")[0])
         assert line.count(" frames left") == 1 and "2 finished frames are kept" in line
         assert 0.5 * 2 * min(per_frame) / 1e6 <= needed <= 2 * 2 * max(per_frame) / 1e6
+        print(f"\nFIGURES disk full: {line}; per-frame bytes (4 kB pages) {per_frame}")
         assert "Traceback" not in text and str(tiny_campaign) not in text  # no input blamed
         finished = sorted(p.stem for p in (out / "t01_along_river/frames").glob("*.json"))
         assert finished == stems[:2]
