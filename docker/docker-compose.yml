@@ -9,7 +9,8 @@
 # Dashboard http://127.0.0.1:8765, Prefect UI http://127.0.0.1:4200, MLflow UI
 # http://127.0.0.1:5000 (bound to this machine only;
 # change the host side of `ports:` to expose them). Campaigns copied into the `campaigns` volume
-# (or the folder AUTOSEG_CAMPAIGNS_DIR names) are picked up by the scheduled inbox flow.
+# (or the folder AUTOSEG_CAMPAIGNS_DIR names) are picked up by the inbox (the inbox-watch service
+# starts a scan when something changed).
 # See docs/operations.md.
 name: autoseg
 
@@ -27,7 +28,8 @@ x-autoseg-env: &autoseg-env
   AUTOSEG_INBOX: /inbox
   AUTOSEG_OUTPUTS: /outputs
   AUTOSEG_POOL: autoseg
-  AUTOSEG_INBOX_CRON: ${AUTOSEG_INBOX_CRON:-*/2 * * * *}
+  # a daily safety scan; the inbox-watch service starts a scan only when the inbox changed
+  AUTOSEG_INBOX_CRON: ${AUTOSEG_INBOX_CRON:-0 3 * * *}
   PYOPENGL_PLATFORM: egl
   # links in MLflow runs and Prefect artifacts, as a browser on this machine reaches them
   AUTOSEG_DASHBOARD_URL: ${AUTOSEG_DASHBOARD_URL:-http://127.0.0.1:8765}
@@ -163,6 +165,20 @@ services:
     # Prefect workers ignore SIGTERM; SIGINT lets a worker finish cleanly
     stop_signal: SIGINT
     stop_grace_period: 60s
+    restart: unless-stopped
+
+  inbox-watch:
+    <<: *autoseg-image
+    # checks the inbox every AUTOSEG_INBOX_EVERY_S seconds (file stats against the ledger) and
+    # creates a scan flow run only when a campaign is new, changed or ready (as `autoseg serve`)
+    command: ["python", "-m", "flows.inbox", "/inbox", "${AUTOSEG_INBOX_EVERY_S:-120}"]
+    environment:
+      <<: *autoseg-env
+    volumes:
+      - ${AUTOSEG_CAMPAIGNS_DIR:-campaigns}:/inbox
+    depends_on:
+      deploy:
+        condition: service_completed_successfully
     restart: unless-stopped
 
   worker-gpu:
