@@ -23,12 +23,11 @@ import numpy as np
 from autoseg.geo.rotations import quat_from_euler_zyx
 from autoseg.importers._campaign import (
     ImportedCampaign,
-    ImportedFrame,
     ImportedTrajectory,
     ImportInputError,
     default_sources,
 )
-from autoseg.importers.frames import frame_files, read_frame_times
+from autoseg.importers.frames import frame_files, frames_in_span, read_frame_times
 from autoseg.importers.px4 import Track, merge
 
 TYPES = ("POS", "GPS", "ATT", "CAM", "TRIG")
@@ -133,16 +132,7 @@ def import_ardupilot(
                 " remove the extra frames or give --frame-times"
             )
         frame_t, timing = trig, kind
-    outside = [
-        f"{f.name} ({ft:.3f} s)"
-        for f, ft in zip(files, frame_t, strict=True)
-        if not t[0] <= ft <= t[-1]
-    ]
-    if outside:
-        raise ImportInputError(
-            f"{len(outside)} frame(s) outside the log's pose span {t[0]:.3f}..{t[-1]:.3f} s "
-            f"({log}): {outside[:5]}; check --clock-offset or the frame times"
-        )
+    frames = frames_in_span(files, frame_t, t, log)
     traj = ImportedTrajectory(
         id=log.stem,
         t=t,
@@ -150,7 +140,7 @@ def import_ardupilot(
         lon=lon,
         alt=alt,
         q_wxyz=q,
-        frames=[ImportedFrame(f, float(ft)) for f, ft in zip(files, frame_t, strict=True)],
+        frames=frames,
     )
     provenance = {
         "importer": "ardupilot",

@@ -9,7 +9,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from autoseg.importers._campaign import ImportInputError
+from autoseg.importers._campaign import ImportedFrame, ImportInputError
 
 FRAME_SUFFIXES = (".png", ".tif", ".tiff")
 
@@ -67,3 +67,24 @@ def read_frame_times(path: Path, files: list[Path]) -> dict[str, float]:
     if missing:
         raise ImportInputError(f"{path}: no time for frames {missing[:5]} ({len(missing)} in all)")
     return times
+
+
+def frames_in_span(
+    files: list[Path], frame_t: np.ndarray, t: np.ndarray, log: Path
+) -> list[ImportedFrame]:
+    """The frames at their times, every one inside the pose log's span ``t[0]..t[-1]``.
+
+    Raises:
+        ImportInputError: frames outside the span, the first five named with their times.
+    """
+    outside = [
+        f"{f.name} ({ft:.3f} s)"
+        for f, ft in zip(files, frame_t, strict=True)
+        if not t[0] <= ft <= t[-1]
+    ]
+    if outside:
+        raise ImportInputError(
+            f"{len(outside)} frame(s) outside the log's pose span {t[0]:.3f}..{t[-1]:.3f} s "
+            f"({log}): {outside[:5]}; check --clock-offset or the frame times"
+        )
+    return [ImportedFrame(f, float(ft)) for f, ft in zip(files, frame_t, strict=True)]

@@ -27,12 +27,11 @@ import numpy as np
 from autoseg.geo.rotations import slerp
 from autoseg.importers._campaign import (
     ImportedCampaign,
-    ImportedFrame,
     ImportedTrajectory,
     ImportInputError,
     default_sources,
 )
-from autoseg.importers.frames import frame_files, read_frame_times
+from autoseg.importers.frames import frame_files, frames_in_span, read_frame_times
 
 GPS_TOPICS = ("sensor_gps", "vehicle_gps_position")
 TRIGGER_TOPICS = ("camera_capture", "camera_trigger")
@@ -229,13 +228,7 @@ def import_px4(
             )
         frame_t = np.sort(trig)
         timing = topic
-    outside = [f"{f.name} ({ft:.3f} s)" for f, ft in zip(files, frame_t, strict=True)]
-    outside = [o for o, ft in zip(outside, frame_t, strict=True) if not t[0] <= ft <= t[-1]]
-    if outside:
-        raise ImportInputError(
-            f"{len(outside)} frame(s) outside the log's pose span {t[0]:.3f}..{t[-1]:.3f} s "
-            f"({log}): {outside[:5]}; check --clock-offset or the frame times"
-        )
+    frames = frames_in_span(files, frame_t, t, log)
     poses: dict[str, Any] = {"attitude": "body_to_ned", "altitude": track.datum}
     traj = ImportedTrajectory(
         id=trajectory_id or log.stem,
@@ -244,7 +237,7 @@ def import_px4(
         lon=lon,
         alt=alt,
         q_wxyz=q,
-        frames=[ImportedFrame(f, float(ft)) for f, ft in zip(files, frame_t, strict=True)],
+        frames=frames,
     )
     provenance = {
         "importer": "px4",
