@@ -88,6 +88,35 @@ class PoseLog:
         return (times >= self.t[0]) & (times <= self.t[-1])
 
 
+def _check_quaternions_and_times(
+    path: Path, lines: list[int], t: np.ndarray, q: np.ndarray, convention: str, what: str
+) -> np.ndarray:
+    """Check a log's quaternions and times; returns the quaternions' norms.
+
+    Unit quaternions, strictly increasing times and two samples at least, else a
+    :class:`CampaignError` at the file line. ``convention`` ends the hint of a non-unit quaternion (after "Hamilton, scalar first, "),
+    ``what`` names the samples ("pose", "gimbal").
+    """
+    norms = np.linalg.norm(q, axis=1)
+    off = np.abs(norms - 1.0) > UNIT_TOLERANCE
+    if off.any():
+        row = int(np.flatnonzero(off)[0])
+        raise CampaignError(
+            f"{path}:{lines[row]}: quaternion (qw, qx, qy, qz) = {q[row].tolist()} has norm "
+            f"{norms[row]:.6f}, not 1; write unit quaternions (Hamilton, scalar first, {convention}"
+        )
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        row = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise CampaignError(
+            f"{path}:{lines[row]}: timestamp {t[row]} does not increase after {t[row - 1]}; sort "
+            "the log by time and drop duplicate samples"
+        )
+    if len(t) < 2:
+        raise CampaignError(f"{path}: needs at least two {what} samples to interpolate")
+    return norms
+
+
 def _read_csv(path: Path, columns: tuple[str, ...], fix: str) -> pd.DataFrame:
     """The CSV's rows; ``df.attrs["lines"]`` holds each row's file line (blank lines skipped)."""
     if not path.exists():
@@ -130,24 +159,14 @@ def read_pose_log(path: Path) -> PoseLog:
         )
     t, lat, lon, alt = values[:, 0], values[:, 1], values[:, 2], values[:, 3]
     q = values[:, 4:8]
-    norms = np.linalg.norm(q, axis=1)
-    off = np.abs(norms - 1.0) > UNIT_TOLERANCE
-    if off.any():
-        row = int(np.flatnonzero(off)[0])
-        raise CampaignError(
-            f"{path}:{lines[row]}: quaternion (qw, qx, qy, qz) = {q[row].tolist()} has norm "
-            f"{norms[row]:.6f}, not 1; write unit quaternions (Hamilton, scalar first, body FRD "
-            "-> NED); a norm far from 1 often means the columns are in the wrong order"
-        )
-    steps = np.diff(t)
-    if (steps <= 0).any():
-        row = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise CampaignError(
-            f"{path}:{lines[row]}: timestamp {t[row]} does not increase after {t[row - 1]}; sort "
-            "the log by time and drop duplicate samples"
-        )
-    if len(t) < 2:
-        raise CampaignError(f"{path}: needs at least two pose samples to interpolate")
+    norms = _check_quaternions_and_times(
+        path,
+        lines,
+        t,
+        q,
+        "body FRD -> NED); a norm far from 1 often means the columns are in the wrong order",
+        "pose",
+    )
     if (np.abs(lat) > 90).any() or (np.abs(lon) > 180).any():
         row = int(np.flatnonzero((np.abs(lat) > 90) | (np.abs(lon) > 180))[0])
         raise CampaignError(
@@ -217,24 +236,9 @@ def read_gimbal_log(path: Path, frame: str = "body") -> GimbalLog:
             f"({int(bad.any(axis=1).sum())} row(s) affected); remove or repair the row(s)"
         )
     t, q = values[:, 0], values[:, 1:5]
-    norms = np.linalg.norm(q, axis=1)
-    off = np.abs(norms - 1.0) > UNIT_TOLERANCE
-    if off.any():
-        row = int(np.flatnonzero(off)[0])
-        raise CampaignError(
-            f"{path}:{lines[row]}: quaternion (qw, qx, qy, qz) = {q[row].tolist()} has norm "
-            f"{norms[row]:.6f}, not 1; write unit quaternions (Hamilton, scalar first, {meaning} "
-            "as campaign.yaml's gimbal.frame says)"
-        )
-    steps = np.diff(t)
-    if (steps <= 0).any():
-        row = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise CampaignError(
-            f"{path}:{lines[row]}: timestamp {t[row]} does not increase after {t[row - 1]}; sort "
-            "the log by time and drop duplicate samples"
-        )
-    if len(t) < 2:
-        raise CampaignError(f"{path}: needs at least two gimbal samples to interpolate")
+    norms = _check_quaternions_and_times(
+        path, lines, t, q, f"{meaning} as campaign.yaml's gimbal.frame says)", "gimbal"
+    )
     return GimbalLog(path=path, t=t, q=q / norms[:, None], frame=frame, lines=lines)
 
 
