@@ -240,6 +240,17 @@ def _user_errors(command):  # noqa: ANN001, ANN201 (a typer command)
     return wrapper
 
 
+#: ``--allow-partial-coverage`` of ``run`` and ``validate``
+AllowPartialCoverage = Annotated[
+    bool,
+    typer.Option(
+        "--allow-partial-coverage",
+        help="run although land cover or elevation covers less than quality.min_coverage "
+        "of a trajectory's footprint (a warning, recorded in run.json)",
+    ),
+]
+
+
 @app.command()
 @_user_errors
 def run(
@@ -276,14 +287,7 @@ def run(
             help="write 255 (ignore) into labels where the confidence is below this probability",
         ),
     ] = None,
-    allow_partial_coverage: Annotated[
-        bool,
-        typer.Option(
-            "--allow-partial-coverage",
-            help="run although land cover or elevation covers less than quality.min_coverage "
-            "of a trajectory's footprint (a warning, recorded in run.json)",
-        ),
-    ] = False,
+    allow_partial_coverage: AllowPartialCoverage = False,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="show Prefect's logs")] = False,
 ) -> None:
     """Label a campaign: project land cover into every frame, refine, evaluate, write outputs."""
@@ -451,14 +455,7 @@ def validate(
     option: Annotated[
         list[str] | None, typer.Option("--option", help="refiner option KEY=VALUE (repeatable)")
     ] = None,
-    allow_partial_coverage: Annotated[
-        bool,
-        typer.Option(
-            "--allow-partial-coverage",
-            help="run although land cover or elevation covers less than quality.min_coverage "
-            "of a trajectory's footprint (a warning, recorded in run.json)",
-        ),
-    ] = False,
+    allow_partial_coverage: AllowPartialCoverage = False,
 ) -> None:
     """Check a campaign (configuration, pose logs, frames, rasters, refiner) without labelling it."""
     from autoseg.campaign import load_campaign
