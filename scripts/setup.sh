@@ -53,6 +53,24 @@ if [ "${AUTOSEG_LABEL_STUDIO:-1}" != 0 ] && ! grep -qx "$LS_VERSION" "$LS_VENV/.
   fi
 fi
 
+# Azurite (Microsoft's Azure Storage server) for the object-storage tests (tests/storage/), from
+# the npm registry into .tools/ (gitignored). AUTOSEG_AZURITE=0 skips it; a failed install is
+# reported and those tests then skip, saying so.
+AZURITE_VERSION=3.35.0
+if [ "${AUTOSEG_AZURITE:-1}" != 0 ] && ! grep -qx "$AZURITE_VERSION" .tools/.azurite-installed 2>/dev/null; then
+  echo "[setup] Azurite $AZURITE_VERSION into .tools (npm)"
+  if ! command -v npm >/dev/null; then
+    export DEBIAN_FRONTEND=noninteractive
+    { apt-get update -qq && apt-get install -y -qq --no-install-recommends npm >/dev/null; } || true
+  fi
+  mkdir -p .tools
+  if command -v npm >/dev/null && npm install --prefix .tools --no-audit --no-fund --silent "azurite@$AZURITE_VERSION"; then
+    echo "$AZURITE_VERSION" > .tools/.azurite-installed
+  else
+    echo "[setup] WARNING: Azurite did not install; the Azure storage tests will be skipped" >&2
+  fi
+fi
+
 stamp="$VENV/.autoseg-installed"
 want=$(cat requirements.txt pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
