@@ -351,6 +351,7 @@ def run(
     check_refiner(choice.name, refiner_options)  # a refiner that cannot start fails once, here
     typer.echo(f"refiner: {choice.name} ({choice.reason})", err=True)
     from autoseg_flows.campaign import campaign_flow
+    from autoseg_flows.dead_runs import run_in_this_process
     from autoseg_tasks.runtime import Progress
 
     _embedded_prefect_dies_with_us()
@@ -362,9 +363,10 @@ def run(
     ):
         Progress.install(bar)
         try:
-            result = campaign_flow(
-                str(campaign),
-                str(out),
+            result = run_in_this_process(  # its flow run names this process from the start
+                campaign_flow,
+                campaign=str(campaign),
+                out=str(out.resolve()),  # the same OUT whatever a later run's working folder
                 refiner=refiner.value,
                 class_set=class_set.value,
                 trajectories=trajectory,

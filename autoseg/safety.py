@@ -128,8 +128,8 @@ class OutputLock:
     The lock is an OS file lock (``filelock.FileLock`` on ``OUT/.autoseg.lock``): the kernel
     releases it when its process dies, even by ``kill -9``, so a crashed run never blocks the
     next one. The sidecar ``OUT/.autoseg.lock.json`` records the holder (PID, host, start time,
-    what it runs); a refused run names it, and says when that PID is gone on this host (then a
-    process it started still holds the lock file open).
+    what it runs, ``OUT`` resolved); a refused run names it, and says when that PID is gone on
+    this host (then a process it started still holds the lock file open).
 
     Args:
         out: the output folder (created if missing).
@@ -171,6 +171,7 @@ class OutputLock:
             "host": socket.gethostname(),
             "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "purpose": self.purpose,
+            "out": str(self.out.resolve()),  # absolute, symlinks resolved
         }
         from autoseg.outputs import write_json  # outputs imports nothing from here
 

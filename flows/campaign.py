@@ -179,9 +179,9 @@ def campaign_flow(
             significant estimate written into ``campaign.yaml`` before any frame is labelled.
     """
     logger = get_run_logger()
-    record_process(prefect_flow_run.id, logger)  # so a rerun can close it if killed before the lock
+    out_dir = Path(out).resolve()  # recorded so: the same OUT from any working folder
+    record_process(prefect_flow_run.id, logger, out_dir)  # a rerun closes it if killed now
     campaign_dir = str(campaign_root(campaign))
-    out_dir = Path(out).resolve()
     camp = runtime.campaign(campaign_dir, trajectories)
     config = with_source_overrides(camp.config, sources)  # validated before any work
     check_output_location(out_dir, input_paths(camp.root, config))  # never into an input

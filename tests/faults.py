@@ -345,12 +345,40 @@ def differences(ref: dict[str, str], got: dict[str, str]) -> dict[str, list[str]
 # -- autoseg run, killed ------------------------------------------------------------------------
 
 
-def autoseg_command(campaign: Path, out: Path, *extra: str) -> list[str]:
+def autoseg_command(campaign: Path, out: Path | str, *extra: str) -> list[str]:
     """``autoseg run CAMPAIGN -o OUT --no-mlflow --batch-size 1 --workers 1 EXTRA...``."""
     return [
         str(Path(sys.executable).with_name("autoseg")), "run", str(campaign), "-o", str(out),
         "--no-mlflow", "--batch-size", "1", "--workers", "1", *extra,
     ]  # fmt: skip
+
+
+#: ``autoseg run ARGS...`` whose flow hangs in its first line (the one that records its process):
+#: the window between Prefect creating the flow run and the flow's body, held open for a kill.
+#: It touches MARKER (argv[1]) once inside.
+_HUNG_RUN = """
+import pathlib, sys, time
+import autoseg_flows.dead_runs as dead_runs
+marker, args = sys.argv[1], sys.argv[2:]
+def hang(*_, **__):
+    pathlib.Path(marker).touch()
+    time.sleep(600)
+dead_runs.record_process = hang  # before autoseg_flows.campaign imports it
+from autoseg_app.cli import main
+sys.argv = ["autoseg", *args]
+main()
+"""
+
+
+def hung_autoseg_command(marker: Path, campaign: Path, out: Path | str, *extra: str) -> list[str]:
+    """:func:`autoseg_command`, its flow hung in its first line (touching ``marker`` there)."""
+    return [
+        sys.executable,
+        "-c",
+        _HUNG_RUN,
+        str(marker),
+        *autoseg_command(campaign, out, *extra)[1:],
+    ]
 
 
 def holds_lock(out: Path, pid: int) -> bool:

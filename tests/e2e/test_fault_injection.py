@@ -29,6 +29,7 @@ from tests.faults import (
     autoseg_command,
     differences,
     fill,
+    hung_autoseg_command,
     kill_and_rerun,
     kill_points,
     output_digest,
@@ -129,9 +130,9 @@ def test_kill_9_at_random_points_then_a_rerun_is_byte_identical(reference, tiny_
             k: v for k, v in _unfinished_runs(reference.env["PREFECT_API_URL"]).items()
             if k not in unfinished
         }  # fmt: skip
-        # the one window left: a start-up kill after Prefect created the flow run, before the
-        # flow's first line recorded its process (nothing names it); any other is a failure
-        assert not left or (point.before_lock and not any(left.values())), (point, left)
+        # a start-up kill after Prefect created the flow run, before the flow's first line,
+        # too: its flow run names the process from its creation (autoseg run's tag)
+        assert not left, (point, left)
         unfinished.update(left)
         orphans += len(left)
         where = "exited" if not kill.landed else (
@@ -187,6 +188,65 @@ def test_kill_9_before_the_lock_then_a_rerun_marks_its_flow_run_crashed(
     assert stage in state.message
     print(f"\nFIGURES kill -9 before the lock: lock taken at the kill: {locked}; rerun marked "
           f"the flow run {state.type.value}: {state.message}")  # fmt: skip
+
+
+@pytest.mark.parametrize("first", ["relative", "absolute"])
+def test_kill_9_before_the_flow_s_first_line_is_closed_by_a_rerun_from_anywhere(
+    reference, tiny_campaign, tmp_path, first
+):
+    """kill -9 after Prefect created the run's flow run, before the flow's first line (held open:
+    that line hangs), with ``--out`` spelt one way (relative through a symlink from folder A, or
+    absolute); the rerun spells it the other way from folder B and marks the flow run CRASHED."""
+    import socket
+
+    from prefect.client.orchestration import get_client
+    from prefect.settings import PREFECT_API_URL, temporary_settings
+
+    from autoseg_flows.dead_runs import PROCESS_TAG
+
+    real, a, b = (tmp_path / d for d in ("real", "a", "b"))
+    for d in (real, a, b):
+        d.mkdir()
+    (a / "link").symlink_to(real)
+    out = (real / "out").resolve()
+    spelt = {"relative": (a, "link/out"), "absolute": (b, str(out))}
+    (cwd, victim_out), (rerun_cwd, rerun_out) = (
+        spelt[first], spelt["absolute" if first == "relative" else "relative"]
+    )  # fmt: skip
+    marker = tmp_path / "in-the-first-line"
+    proc = subprocess.Popen(
+        hung_autoseg_command(marker, tiny_campaign, victim_out), cwd=cwd, env=reference.env,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.monotonic() + 300
+    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert marker.exists(), "the run never reached its flow's first line"
+    api = reference.env["PREFECT_API_URL"]
+    with temporary_settings({PREFECT_API_URL: api}), get_client(sync_client=True) as client:
+        mine = [r for r in client.read_flow_runs(limit=200) if r.parameters.get("out") in (
+            victim_out, str(out)
+        )]  # fmt: skip
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        assert len(mine) == 1, mine
+        victim = mine[0]
+        # what the kill left: RUNNING, no infrastructure_pid; only the creation's tag names it
+        assert (victim.state.type.value, victim.infrastructure_pid) == ("RUNNING", None)
+        assert victim.parameters["out"] == str(out)  # recorded resolved
+        assert victim.tags == [f"{PROCESS_TAG}{socket.gethostname()}:{proc.pid}"]
+    res = subprocess.run(
+        autoseg_command(tiny_campaign, rerun_out), cwd=rerun_cwd, env=reference.env,
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert differences(reference.digest, output_digest(out)) == NOTHING
+    with temporary_settings({PREFECT_API_URL: api}), get_client(sync_client=True) as client:
+        state = client.read_flow_run(victim.id).state
+    assert state.type.value == "CRASHED", state
+    assert state.message == f"killed (pid {proc.pid}) before it took its output folder's lock"
+    print(f"\nFIGURES kill -9 before the flow's first line (--out {first} first): rerun with "
+          f"--out {rerun_out!r} from another folder marked it {state.type.value}")  # fmt: skip
 
 
 # -- (e) a corrupted cache file -----------------------------------------------------------------
