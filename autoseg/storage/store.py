@@ -40,7 +40,7 @@ _PROTOCOL = {"az": "abfs", "s3": "s3", "gs": "gcs", "file": "file"}
 
 @dataclass(frozen=True)
 class ObjectInfo:
-    """One listed object: its size in bytes and the store's ETag (``None`` for local files)."""
+    """One listed object: its size in bytes and the store's ETag (local files: mtime in ns)."""
 
     size: int
     etag: str | None
@@ -180,7 +180,7 @@ class Store:
                 if info.get("type") == "directory":
                     continue
                 rel = self.loc.relative(path)
-                etag = info.get("etag") or info.get("ETag")
+                etag = info.get("etag") or info.get("ETag") or _local_tag(info)
                 out[rel] = ObjectInfo(
                     int(info.get("size") or 0), str(etag).strip('"') if etag else None
                 )
@@ -223,6 +223,12 @@ class Store:
                 pass
 
         self.call("deleting", run, rel)
+
+
+def _local_tag(info: Mapping[str, Any]) -> str | None:
+    """A local file's stand-in for an ETag: its modification time in nanoseconds."""
+    mtime = info.get("mtime")
+    return None if mtime is None else str(int(float(mtime) * 1e9))
 
 
 def read_url(url: str) -> bytes:
