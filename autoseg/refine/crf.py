@@ -23,8 +23,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 
 from autoseg.crf.dense import CRFParams, dense_crf, load_preset
 from autoseg.refine.registry import register
@@ -65,10 +65,18 @@ def boundary_confidence(
     edges = class_boundaries(labels, unknown)
     if not edges.any():
         return np.full(labels.shape, max_confidence, dtype=np.float32)
-    d = distance_transform_edt(~edges).astype(np.float32)
+    # exact Euclidean distance to the nearest boundary pixel (Felzenszwalb-Huttenlocher, as
+    # scipy.ndimage.distance_transform_edt; the same values, about 4x faster)
+    d = cv2.distanceTransform((~edges).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     return (min_confidence + (max_confidence - min_confidence) * (1.0 - np.exp(-d / width))).astype(
         np.float32
     )
+
+
+def _known_ids(labels: np.ndarray) -> np.ndarray:
+    """The sorted class ids present in uint8 ``labels``, 255 (unknown) left out."""
+    counts = np.bincount(labels.ravel(), minlength=256)[:UNKNOWN]
+    return np.flatnonzero(counts).astype(labels.dtype)
 
 
 @dataclass
@@ -85,6 +93,10 @@ class CRFRefiner:
         min_confidence: confidence of the projected class on a projected class boundary.
         max_confidence: confidence far from boundaries.
         boundary_width: e-folding distance (pixels) of the confidence's rise away from a boundary.
+        downsample: run mean field on a grid this many times coarser (``None``: the preset's
+            ``downsample``; 1 = full resolution, the behaviour before presets had the key).
+        upsample: ``unary`` or ``bilinear`` (``None``: the preset's), see
+            :mod:`autoseg.crf.dense.multiscale`.
     """
 
     preset: str = "thermal-frame"
@@ -92,6 +104,8 @@ class CRFRefiner:
     min_confidence: float | None = None
     max_confidence: float | None = None
     boundary_width: float | None = None
+    downsample: int | None = None
+    upsample: str | None = None
     name: str = field(default="crf", init=False)
 
     def __post_init__(self) -> None:
@@ -101,6 +115,7 @@ class CRFRefiner:
             from autoseg.crf.dense import params_from_dict
 
             self.params = params_from_dict(self.params, origin="refiner options")
+        self._override_resolution()
         block = self.params.extra.get("refiner") or {}
         unknown = set(block) - set(UNARY_DEFAULTS)
         if unknown:
@@ -122,6 +137,14 @@ class CRFRefiner:
         if width <= 0:
             raise ValueError(f"boundary_width must be > 0 pixels; got {width}")
 
+    def _override_resolution(self) -> None:
+        """Apply the ``downsample`` / ``upsample`` options to the preset (validated there)."""
+        assert isinstance(self.params, CRFParams)
+        if self.downsample is not None:
+            self.params = self.params.with_values(downsample=self.downsample)
+        if self.upsample is not None:
+            self.params = self.params.with_values(upsample=self.upsample)
+
     def _unary_settings(self) -> tuple[float, float, float]:
         """``(min_confidence, max_confidence, boundary_width)``, all set by ``__post_init__``."""
         lo, hi, width = self.min_confidence, self.max_confidence, self.boundary_width
@@ -131,17 +154,18 @@ class CRFRefiner:
     def probabilities(self, projected: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The unary's probabilities ``(K, H, W)`` and the ``K`` class ids they stand for."""
         known = projected != UNKNOWN
-        ids = np.unique(projected[known])
+        ids = _known_ids(projected)
         k = ids.size
         lo, hi, width = self._unary_settings()
         conf = boundary_confidence(projected, min_confidence=lo, max_confidence=hi, width=width)
         conf = np.maximum(conf, np.float32(1.0 / k + 1e-3)) if k > 1 else conf
         rest = (1.0 - conf) / max(k - 1, 1)
-        probs = np.broadcast_to(rest, (k, *projected.shape)).copy()
-        idx = np.searchsorted(ids, np.where(known, projected, ids[0] if k else 0))
-        np.put_along_axis(probs, idx[None].astype(np.intp), conf[None], axis=0)
+        index = np.zeros(256, dtype=np.intp)
+        index[ids] = np.arange(k)
+        own = index[projected][None] == np.arange(k)[:, None, None]
+        probs = np.where(own, conf, rest).astype(np.float32, copy=False)
         probs[:, ~known] = np.float32(1.0 / max(k, 1))
-        return probs.astype(np.float32), ids
+        return probs, ids
 
     def refine(self, image: np.ndarray, projected: np.ndarray) -> np.ndarray:
         """Refine ``projected`` (uint8 ``(H, W)``) on the preprocessed frame ``image``.
@@ -163,7 +187,7 @@ class CRFRefiner:
                 f"{projected.shape} must be the same (H, W)"
             )
         known = projected != UNKNOWN
-        if np.unique(projected[known]).size < 2:
+        if _known_ids(projected).size < 2:
             return projected.astype(np.uint8, copy=True)
         probs, ids = self.probabilities(projected)
         assert self.params is not None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from autoseg.classes import IGNORE, scheme
+from autoseg.crf.dense.multiscale import coarse_dense_crf
 from autoseg.crf.dense.params import CRF_SCHEME, CRFParams
 from autoseg.crf.dense.unary import DEFAULT_EPS, landcover_probabilities, unary_from_probabilities
 
@@ -100,11 +101,17 @@ def dense_crf(
         eps: added inside the log of the unary.
 
     Returns:
-        float32 ``(C, H, W)`` marginals ``Q`` (sum to 1 over classes).
+        float32 ``(C, H, W)`` marginals ``Q`` (sum to 1 over classes). With
+        ``params.downsample > 1`` mean field runs on the coarser grid and ``Q`` is brought back
+        to full resolution (:mod:`autoseg.crf.dense.multiscale`).
     """
     import pydensecrf.densecrf as dcrf
 
     h, w = _check_inputs(probs, image, params, height)
+    if params.downsample > 1:
+        return coarse_dense_crf(
+            dense_crf, probs, image, params, height=height, origin=origin, eps=eps
+        )
     c = probs.shape[0]
     crf = dcrf.DenseCRF(h * w, c)
     crf.setUnaryEnergy(unary_from_probabilities(probs, eps))

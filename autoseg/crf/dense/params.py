@@ -32,8 +32,13 @@ _PRESET_KEYS = {
     "theta_beta",
     "theta_height",
     "iterations",
+    "downsample",
+    "upsample",
     "refiner",
 }
+
+#: How :mod:`autoseg.crf.dense.multiscale` brings coarse marginals back to full resolution.
+UPSAMPLE_MODES = ("unary", "bilinear")
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,10 @@ class CRFParams:
         theta_beta: one bandwidth per imagery band, in the band's units.
         theta_height: bandwidth of the optional height feature (metres); ``None`` = not used.
         iterations: mean-field iterations.
+        downsample: mean field on a grid this many times coarser in each direction (1 = full
+            resolution; :mod:`autoseg.crf.dense.multiscale`); labels stay at full resolution.
+        upsample: how coarse marginals return to full resolution: ``unary`` (bilinear, then the
+            full-resolution prior put back) or ``bilinear`` (alone). Unused when ``downsample`` is 1.
         name: preset name (informative).
         bands: band names the ``theta_beta`` entries refer to (informative, checked by callers).
         extra: the preset's remaining descriptive keys (description, source, units).
@@ -60,6 +69,8 @@ class CRFParams:
     theta_beta: tuple[float, ...]
     theta_height: float | None = None
     iterations: int = 5
+    downsample: int = 1
+    upsample: str = "unary"
     name: str = "custom"
     bands: tuple[str, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
@@ -80,6 +91,16 @@ class CRFParams:
             )
         if self.iterations < 1:
             raise ValueError("CRF iterations must be >= 1")
+        f = self.downsample
+        if isinstance(f, bool) or not isinstance(f, int) or not 1 <= f <= 8:
+            raise ValueError(
+                f"CRF downsample must be a whole number from 1 (full resolution) to 8; got "
+                f"{self.downsample!r}"
+            )
+        if self.upsample not in UPSAMPLE_MODES:
+            raise ValueError(
+                f"CRF upsample must be one of {list(UPSAMPLE_MODES)}; got {self.upsample!r}"
+            )
         if self.bands and len(self.bands) != len(self.theta_beta):
             raise ValueError(
                 f"preset {self.name!r} names {len(self.bands)} bands {list(self.bands)} but gives "
@@ -121,6 +142,8 @@ class CRFValues(TypedDict, total=False):
     theta_beta: tuple[float, ...]
     theta_height: float | None
     iterations: int
+    downsample: int
+    upsample: str
     name: str
     bands: tuple[str, ...]
     extra: dict[str, Any]
@@ -130,6 +153,13 @@ def preset_names() -> list[str]:
     """Names of the presets shipped in ``autoseg/crf/presets``."""
     folder = resources.files("autoseg.crf").joinpath("presets")
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def _whole(value: object, key: str) -> int:
+    """``value`` as an int when it is a whole number (``2``, ``2.0``), else a clear error."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+        raise ValueError(f"CRF {key} must be a whole number; got {value!r}")
+    return int(value)
 
 
 def params_from_dict(data: Mapping[str, Any], *, origin: str = "<dict>") -> CRFParams:
@@ -159,6 +189,8 @@ def params_from_dict(data: Mapping[str, Any], *, origin: str = "<dict>") -> CRFP
             theta_beta=tuple(float(t) for t in tb),
             theta_height=None if data.get("theta_height") is None else float(data["theta_height"]),
             iterations=int(data.get("iterations", 5)),
+            downsample=_whole(data.get("downsample", 1), "downsample"),
+            upsample=str(data.get("upsample", "unary")),
             name=str(data.get("name", Path(origin).stem)),
             bands=tuple(data.get("bands") or ()),
             extra=extra,
