@@ -6,7 +6,10 @@ web pages of other sites out even through DNS rebinding (a name of theirs resolv
 credentials: ``AUTOSEG_SERVE_AUTH=user:password`` (HTTP basic auth) is required, and
 ``autoseg serve`` refuses to start without it. The same string becomes Prefect's
 ``PREFECT_SERVER_API_AUTH_STRING`` (server) and ``PREFECT_API_AUTH_STRING`` (its clients: the
-worker, the deployments, the inbox watcher, flow runs), and the dashboard's basic auth.
+worker, the deployments, the inbox watcher, flow runs), the dashboard's basic auth, and the admin
+of MLflow's basic auth (``mlflow server --app-name basic-auth``; its clients get
+``MLFLOW_TRACKING_USERNAME`` / ``MLFLOW_TRACKING_PASSWORD``). The password has at least 12
+characters (MLflow's rule).
 ``AUTOSEG_SERVE_HOSTS`` (comma-separated) adds the names clients use to reach a non-local
 bind (e.g. ``labels.example.org``); this machine's host name and FQDN are allowed by default.
 """
@@ -27,6 +30,8 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 AUTH_ENV = "AUTOSEG_SERVE_AUTH"
 HOSTS_ENV = "AUTOSEG_SERVE_HOSTS"
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
+#: the shortest password MLflow's basic auth accepts (``mlflow.utils.validation``)
+MIN_PASSWORD = 12
 #: paths answered without credentials (health probes of supervisors and load balancers)
 OPEN_PATHS = frozenset({"/health"})
 
@@ -50,6 +55,11 @@ def credentials(env: dict[str, str] | None = None) -> str | None:
     value = (os.environ if env is None else env).get(AUTH_ENV) or None
     if value is not None and ":" not in value:
         raise ValueError(f"{AUTH_ENV} must be user:password (HTTP basic auth), got no ':'")
+    if value is not None and len(value.partition(":")[2]) < MIN_PASSWORD:
+        raise ValueError(
+            f"{AUTH_ENV}'s password must have at least {MIN_PASSWORD} characters (MLflow's "
+            "basic auth refuses shorter ones)"
+        )
     return value
 
 

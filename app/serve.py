@@ -6,7 +6,8 @@ Started in this order, each waited for before the next:
    check, :mod:`autoseg_app.prefect_server`);
 2. the MLflow tracking server (SQLite backend ``HOME/mlflow.db``, artifacts proxied into
    ``HOME/mlartifacts``; ``--app-name autoseg``: MLflow's app with its assistant panel shut,
-   :mod:`autoseg_app.mlflow_ui`);
+   :mod:`autoseg_app.mlflow_ui`; with ``AUTOSEG_SERVE_AUTH``, required off loopback,
+   ``--app-name basic-auth``: MLflow's own basic auth, :meth:`Stack.mlflow_server`);
 3. the review dashboard (``python -m autoseg_app.dashboard``: campaign runs and per-trajectory
    mIoU, read from the MLflow server);
 4. the deployments of ``deployments/prefect.yaml`` (``python -m autoseg_deployments.deploy``: the
@@ -23,6 +24,7 @@ MLflow.
 from __future__ import annotations
 
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -101,8 +103,8 @@ class StackConfig:
 
     @property
     def mlflow_host(self) -> str:
-        """MLflow's interface: ``host`` on loopback, else 127.0.0.1 (it has no auth here)."""
-        return self.host if access.is_loopback(self.host) else "127.0.0.1"
+        """MLflow's interface: ``host`` (off loopback behind basic auth, as every server)."""
+        return self.host
 
     @property
     def mlflow_url(self) -> str:
@@ -199,7 +201,52 @@ class Stack:
         if auth:  # basic auth on the Prefect API (server) and in every client of it
             env.update(PREFECT_SERVER_API_AUTH_STRING=auth, PREFECT_API_AUTH_STRING=auth)
             env[access.AUTH_ENV] = auth  # the dashboard's
+            user, _, password = auth.partition(":")  # MLflow's clients (flow runs, dashboard)
+            env.update(MLFLOW_TRACKING_USERNAME=user, MLFLOW_TRACKING_PASSWORD=password)
         return env
+
+    def mlflow_server(self, env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
+        """The MLflow server's command line and environment, given :meth:`environment`'s.
+
+        Without credentials (loopback only): ``--app-name autoseg``, open to this machine.
+        With ``AUTOSEG_SERVE_AUTH=user:password``: ``--app-name basic-auth``, MLflow's own
+        authentication, its admin ``user`` with ``password``; every request but ``/health``
+        and static files wants them (401 otherwise). Its user store ``HOME/mlflow-auth.db`` is
+        made afresh at each start (MLflow sets an admin's password only when it creates the
+        user, so a changed password would otherwise be ignored). Off loopback, MLflow's Host
+        check answers the names :func:`autoseg_app.access.allowed_hosts` lists.
+        """
+        c = self.config
+        argv = [
+            _bin("mlflow"), "server", "--host", c.mlflow_host, "--port", str(c.mlflow_port),
+            "--workers", "1", "--backend-store-uri", f"sqlite:///{self.home / 'mlflow.db'}",
+            "--artifacts-destination", (self.home / "mlartifacts").as_uri(),
+        ]  # fmt: skip
+        if not access.is_loopback(c.mlflow_host):
+            names = access.allowed_hosts(c.mlflow_host, env)
+            hosts = [h if ":" not in h else f"[{h}]" for h in names]
+            argv += ["--allowed-hosts", ",".join([*hosts, *(f"{h}:*" for h in hosts)])]
+        auth = env.get(access.AUTH_ENV)
+        if not auth:
+            return [*argv, "--app-name", "autoseg"], env
+        user, _, password = auth.partition(":")
+        store = self.home / "mlflow-auth.db"
+        store.unlink(missing_ok=True)
+        config = self.home / "mlflow-auth.ini"
+        config.write_text(
+            "[mlflow]\n"
+            "default_permission = NO_PERMISSIONS\n"
+            f"database_uri = sqlite:///{store}\n"
+            "authorization_function = mlflow.server.auth:authenticate_request_basic_auth\n"
+        )
+        server_env = {
+            **env,
+            "MLFLOW_FLASK_SERVER_SECRET_KEY": secrets.token_hex(32),  # its CSRF key, per start
+            "MLFLOW_AUTH_CONFIG_PATH": str(config),
+            "MLFLOW_AUTH_ADMIN_USERNAME": user,
+            "MLFLOW_AUTH_ADMIN_PASSWORD": password,
+        }
+        return [*argv, "--app-name", "basic-auth"], server_env
 
     # -- processes -------------------------------------------------------------------------
     def _spawn(self, name: str, argv: list[str], env: dict[str, str]) -> subprocess.Popen:
@@ -270,26 +317,7 @@ class Stack:
                 ],
                 env,
             )
-            self._spawn(
-                "mlflow-server",
-                [
-                    _bin("mlflow"),
-                    "server",
-                    "--host",
-                    c.mlflow_host,
-                    "--port",
-                    str(c.mlflow_port),
-                    "--workers",
-                    "1",
-                    "--backend-store-uri",
-                    f"sqlite:///{self.home / 'mlflow.db'}",
-                    "--artifacts-destination",
-                    (self.home / "mlartifacts").as_uri(),
-                    "--app-name",
-                    "autoseg",
-                ],
-                env,
-            )
+            self._spawn("mlflow-server", *self.mlflow_server(env))
             self._wait_http("prefect-server", f"{c.prefect_api_url}/health")
             self._wait_http("mlflow-server", f"{c.mlflow_url}/health")
             if c.dashboard:

@@ -9,7 +9,10 @@ and both answer only the Host names they are reached by (400 for ``Host: evil.ex
 from __future__ import annotations
 
 import base64
+import json
 import os
+import signal
+import socket
 import subprocess
 import sys
 import time
@@ -22,7 +25,7 @@ import pytest
 from autoseg_app import access
 from autoseg_app.serve import Stack, StackConfig, StackError, _bin, free_port
 
-AUTH = "reviewer:s3cret-Pa55"
+AUTH = "reviewer:s3cret-Pa55-w0rd"  # MLflow wants 12 characters or more
 
 
 def _get(url: str, headers: dict[str, str] | None = None) -> int:
@@ -70,10 +73,31 @@ def test_a_bind_beyond_this_machine_is_refused_without_credentials(tmp_path, mon
     monkeypatch.setenv(access.AUTH_ENV, "no-colon")
     with pytest.raises(StackError, match="must be user:password"):
         stack.start()
+    monkeypatch.setenv(access.AUTH_ENV, "reviewer:short-pw")  # MLflow would refuse it
+    with pytest.raises(StackError, match="at least 12 characters"):
+        stack.start()
     monkeypatch.setenv(access.AUTH_ENV, AUTH)  # the control: with credentials it would start
     env = stack.environment()
     assert env["PREFECT_SERVER_API_AUTH_STRING"] == env["PREFECT_API_AUTH_STRING"] == AUTH
-    assert stack.config.mlflow_url.startswith("http://127.0.0.1:")  # MLflow stays local
+    assert (env["MLFLOW_TRACKING_USERNAME"], env["MLFLOW_TRACKING_PASSWORD"]) == tuple(
+        AUTH.split(":")
+    )
+    argv, server_env = stack.mlflow_server(env)  # MLflow on the bind too, behind its basic auth
+    assert argv[argv.index("--host") + 1] == "0.0.0.0"
+    assert argv[argv.index("--app-name") + 1] == "basic-auth"
+    assert f"{socket.gethostname()}:*" in argv[argv.index("--allowed-hosts") + 1].split(",")
+    assert server_env["MLFLOW_AUTH_ADMIN_PASSWORD"] == AUTH.split(":")[1]
+    assert "MLFLOW_AUTH_ADMIN_PASSWORD" not in env  # the server's alone
+
+
+def test_mlflow_on_loopback_without_credentials_stays_open_with_the_panel_shut(
+    tmp_path, monkeypatch
+):
+    monkeypatch.delenv(access.AUTH_ENV, raising=False)
+    stack = Stack(StackConfig(home=tmp_path))
+    argv, server_env = stack.mlflow_server(stack.environment())
+    assert argv[argv.index("--app-name") + 1] == "autoseg" and "--allowed-hosts" not in argv
+    assert not any(k.startswith("MLFLOW_AUTH") for k in server_env)
 
 
 def test_autoseg_serve_on_0_0_0_0_without_credentials_says_which_variable_to_set(tmp_path):
@@ -118,6 +142,72 @@ def test_prefect_api_checks_host_and_credentials_and_its_clients_send_them(tmp_p
             assert refused.returncode != 0 and "401" in refused.stdout + refused.stderr
         finally:
             proc.terminate()
+            proc.wait(timeout=30)
+
+
+def _post(url: str, body: dict, headers: dict[str, str] | None = None) -> int:
+    data = json.dumps(body).encode()
+    req = urllib.request.Request(
+        url, data=data, headers={"Content-Type": "application/json", **(headers or {})}
+    )
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status
+    except urllib.error.HTTPError as e:
+        return e.code
+
+
+#: what a flow run does with MLflow: an experiment, a run, a metric, read back
+_LOG_A_RUN = """
+import mlflow
+client = mlflow.MlflowClient()
+exp = client.create_experiment("auth-check")
+run = client.create_run(exp)
+client.log_metric(run.info.run_id, "miou", 0.5)
+client.set_terminated(run.info.run_id)
+print("logged", client.get_run(run.info.run_id).data.metrics["miou"])
+"""
+
+
+@pytest.mark.slow
+def test_mlflow_server_wants_credentials_and_its_clients_send_them(tmp_path, monkeypatch):
+    """With ``AUTOSEG_SERVE_AUTH`` the stack's MLflow runs MLflow's basic-auth app: every API
+    call and the UI without the right credentials get 401 (``/health`` stays open), with them
+    200; a client with the stack's environment logs a run, the same client without fails."""
+    monkeypatch.setenv(access.AUTH_ENV, AUTH)
+    config = StackConfig(home=tmp_path, mlflow_port=free_port())
+    stack = Stack(config)
+    env = stack.environment()
+    argv, server_env = stack.mlflow_server(env)
+    (tmp_path / "mlartifacts").mkdir()
+    log = tmp_path / "mlflow.log"
+    with log.open("wb") as fh:
+        proc = subprocess.Popen(
+            argv, env=server_env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        try:
+            url = config.mlflow_url
+            _wait(f"{url}/health", proc, log, timeout=240)
+            api = f"{url}/api/2.0/mlflow"
+            search = f"{api}/experiments/search?max_results=5"
+            assert _get(f"{url}/health") == 200  # probes stay open
+            assert _get(search) == 401
+            assert _get(search, _basic("reviewer:wrong-password")) == 401
+            assert _get(search, _basic(AUTH)) == 200
+            assert _get(f"{url}/") == 401  # the UI asks too
+            assert _post(f"{api}/experiments/create", {"name": "intruder"}) == 401
+            new_user = {"username": "intruder", "password": "intruder-pass-1"}
+            assert _post(f"{api}/users/create", new_user) == 401  # no sign-up
+            assert _post(f"{api}/experiments/create", {"name": "ok"}, _basic(AUTH)) == 200
+            run = [sys.executable, "-c", _LOG_A_RUN]
+            ok = subprocess.run(run, env=env, capture_output=True, text=True, timeout=180)
+            assert ok.returncode == 0 and "logged 0.5" in ok.stdout, ok.stdout + ok.stderr
+            bare = {k: v for k, v in env.items() if not k.startswith("MLFLOW_TRACKING_")}
+            bare["MLFLOW_TRACKING_URI"] = url
+            refused = subprocess.run(run, env=bare, capture_output=True, text=True, timeout=180)
+            assert refused.returncode != 0 and "401" in refused.stdout + refused.stderr
+        finally:
+            os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(timeout=30)
 
 
