@@ -268,9 +268,15 @@ AllowPartialCoverage = Annotated[
 @_user_errors
 def run(
     campaign: Annotated[
-        Path, typer.Argument(help="campaign folder (campaign.yaml + trajectories/)")
+        str,
+        typer.Argument(
+            help="campaign folder (campaign.yaml + trajectories/) or a store URL: az://, s3://, "
+            "gs:// (docs/operations.md)"
+        ),
     ],
-    out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
+    out: Annotated[
+        str, typer.Option("--out", "-o", help="output folder or a store URL (az://, s3://, gs://)")
+    ],
     refiner: Annotated[
         RefinerName,
         typer.Option(
@@ -333,10 +339,14 @@ def run(
     from autoseg.errors import AutosegError
     from autoseg.refine.registry import resolve_refiner
     from autoseg.safety import check_output_location, input_paths
+    from autoseg.settings import cache_dir
+    from autoseg.storage import is_remote
+    from autoseg.storage.campaigns import local_campaign
 
-    try:
-        camp = load_campaign(campaign, trajectory)
-        check_output_location(out, input_paths(camp.root, camp.config))  # never into an input
+    try:  # a store's campaign is staged first (small files; frames are read when labelled)
+        camp = load_campaign(local_campaign(campaign, cache_dir()), trajectory)
+        if not is_remote(out):
+            check_output_location(Path(out), input_paths(camp.root, camp.config))  # not an input
         choice = resolve_refiner(refiner.value, refiner_options)
     except (CampaignError, ValueError, RuntimeError) as exc:
         _user_error(exc)
@@ -365,8 +375,9 @@ def run(
         try:
             result = run_in_this_process(  # its flow run names this process from the start
                 campaign_flow,
-                campaign=str(campaign),
-                out=str(out.resolve()),  # the same OUT whatever a later run's working folder
+                campaign=campaign,
+                # the same OUT whatever a later run's working folder
+                out=out if is_remote(out) else str(Path(out).resolve()),
                 refiner=refiner.value,
                 class_set=class_set.value,
                 trajectories=trajectory,
@@ -432,12 +443,14 @@ def _or(value: float | None, default: float) -> float:
     return default if value is None else value
 
 
-def _print_result(data: dict, out: Path) -> None:  # noqa: C901 (one line per section of metrics.json, flat)
+def _print_result(data: dict, out: str) -> None:  # noqa: C901 (one line per section of metrics.json, flat)
     from autoseg.results import CampaignMetrics
 
     result = CampaignMetrics.model_validate(data)  # the flow returns metrics.json's document
     nan = float("nan")
-    out = out.resolve()
+    from autoseg.storage import is_remote
+
+    out = out if is_remote(out) else str(Path(out).resolve())
     f = result.frames
     reused, total = f.reused, f.done + f.failed + f.skipped
     typer.echo(

@@ -186,10 +186,10 @@ def write_trajectory_outputs(
         rows = []
         for o in picks:
             frame = by_stem[o.stem]
-            image8 = thermal.preprocess(thermal.read_frame(frame.path))
+            image8 = thermal.preprocess(thermal.read_frame(frame.source))
             truth = None
-            if truth_lut is not None and frame.label_path is not None:
-                truth = truth_lut[read_label_png(frame.label_path)]
+            if truth_lut is not None and (label := frame.label_source) is not None:
+                truth = truth_lut[read_label_png(label)]
             rows.append(
                 sample_strip(
                     image8,

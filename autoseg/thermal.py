@@ -21,7 +21,8 @@ The output of :func:`preprocess` is uint8 ``(H, W)``: the input of every mask ge
 
 from __future__ import annotations
 
-from pathlib import Path
+import io
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 from PIL import Image, UnidentifiedImageError
@@ -41,7 +42,8 @@ def read_frame(path: str | Path, expected_shape: tuple[int, int] | None = None) 
     """Read one raw thermal frame: a single-channel 8-bit or 16-bit PNG or TIFF.
 
     Args:
-        path: the frame file (``.png``, ``.tif`` or ``.tiff``).
+        path: the frame file (``.png``, ``.tif`` or ``.tiff``), or its object URL in a store
+            (``az://...``, ``s3://...``: read with :func:`autoseg.storage.read_url`).
         expected_shape: ``(height, width)`` the frame must have (the campaign's camera size), or
             ``None`` to accept any size.
 
@@ -50,23 +52,19 @@ def read_frame(path: str | Path, expected_shape: tuple[int, int] | None = None) 
 
     Raises:
         FileNotFoundError: the file does not exist.
+        StorageError: the object cannot be read from its store (one line naming the URL).
         ValueError: the file cannot be decoded, is not single-channel, is not 8- or 16-bit
             unsigned, or does not have ``expected_shape``. The message names the file and the fix.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"thermal frame {path} does not exist; check the 'frame' column of frames.csv "
-            "(paths are relative to the trajectory folder)"
-        )
-    suffix = path.suffix.lower()
+    src, path = _source(path)
+    suffix = PurePosixPath(str(path)).suffix.lower()
     if suffix in _TIFF_SUFFIXES:
-        frame = _read_tiff(path)
+        frame = _read_tiff(src, path)
     elif suffix in _PNG_SUFFIXES:
-        frame = _read_png(path)
+        frame = _read_png(src, path)
     else:
         raise ValueError(
-            f"thermal frame {path}: unsupported file type {path.suffix!r}; store frames as "
+            f"thermal frame {path}: unsupported file type {suffix!r}; store frames as "
             "single-channel 8- or 16-bit PNG or TIFF (.png, .tif, .tiff)"
         )
     if frame.ndim == 3 and frame.shape[-1] in (2, 3, 4):
@@ -94,9 +92,25 @@ def read_frame(path: str | Path, expected_shape: tuple[int, int] | None = None) 
     return frame
 
 
-def _read_png(path: Path) -> np.ndarray:
+def _source(path: str | Path) -> tuple[Path | io.BytesIO, str | Path]:
+    """What to decode (a file, or an object's bytes) and the name messages give it."""
+    if isinstance(path, str) and "://" in path:
+        from autoseg.storage import is_remote, read_url
+
+        if is_remote(path):
+            return io.BytesIO(read_url(path)), path
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(
+            f"thermal frame {file} does not exist; check the 'frame' column of frames.csv "
+            "(paths are relative to the trajectory folder)"
+        )
+    return file, file
+
+
+def _read_png(src: Path | io.BytesIO, path: str | Path) -> np.ndarray:
     try:
-        with Image.open(path) as img:
+        with Image.open(src) as img:
             img.load()
             mode = img.mode
             if mode in ("P", "PA"):
@@ -120,11 +134,11 @@ def _read_png(path: Path) -> np.ndarray:
     return arr
 
 
-def _read_tiff(path: Path) -> np.ndarray:
+def _read_tiff(src: Path | io.BytesIO, path: str | Path) -> np.ndarray:
     import tifffile
 
     try:
-        arr = tifffile.imread(path)
+        arr = tifffile.imread(src)
     except Exception as exc:  # tifffile raises several exception types for bad files
         raise ValueError(
             f"thermal frame {path} could not be decoded as a TIFF ({exc}); the file is damaged or "

@@ -51,6 +51,9 @@ from autoseg.safety import (
     input_paths,
     redact,
 )
+from autoseg.settings import cache_dir
+from autoseg.storage.campaigns import local_campaign
+from autoseg.storage.outputs import local_output, publish_outputs
 from autoseg_flows.dead_runs import close_runs_killed_before_the_lock, record_process
 from autoseg_flows.landcover import FIRST_PASS, correct_landcover, corrected_terrain
 from autoseg_flows.parameters import ClassSet, Refiner
@@ -179,9 +182,11 @@ def campaign_flow(
             significant estimate written into ``campaign.yaml`` before any frame is labelled.
     """
     logger = get_run_logger()
-    out_dir = Path(out).resolve()  # recorded so: the same OUT from any working folder
+    # a store's OUT gets a local staging folder, published frame by frame and its manifest last;
+    # a store's campaign is staged (small files; frames stay there): autoseg.storage
+    out_dir = local_output(out, cache_dir())  # resolved: the same OUT from any working folder
     record_process(prefect_flow_run.id, logger, out_dir)  # a rerun closes it if killed now
-    campaign_dir = str(campaign_root(campaign))
+    campaign_dir = str(campaign_root(local_campaign(campaign, cache_dir())))
     camp = runtime.campaign(campaign_dir, trajectories)
     config = with_source_overrides(camp.config, sources)  # validated before any work
     check_output_location(out_dir, input_paths(camp.root, config))  # never into an input
@@ -196,7 +201,7 @@ def campaign_flow(
             out_dir, "label-campaign", str(prefect_flow_run.id or ""), logger
         )
         try:
-            return _label_campaign(
+            result = _label_campaign(
                 lock=lock,
                 logger=logger,
                 campaign_dir=campaign_dir,
@@ -222,6 +227,8 @@ def campaign_flow(
             if not is_out_of_space(exc):
                 raise
             raise _output_full(exc, camp, out_dir) from exc
+        publish_outputs(out_dir)  # no-op for a local OUT; the store's manifest goes last
+        return result
 
 
 def _close_dead_run(previous: dict | None, logger: Any) -> None:

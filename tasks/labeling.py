@@ -12,11 +12,21 @@ from autoseg.pipeline import (
     FrameLabeler,
     LabelSettings,
     campaign_labeler,
+    frame_files,
     frame_poses,
     label_frames,
 )
 from autoseg.results import FrameOutcome
+from autoseg.storage.outputs import publish_files
 from autoseg_tasks import runtime
+
+
+def _finished(out_dir: str, outcome: FrameOutcome) -> None:
+    """Count a frame; a store's OUT gets the frame's files now (its record last)."""
+    runtime.Progress.advance(1, f"{outcome.trajectory}/{outcome.stem} {outcome.status}")
+    if outcome.status == "done":
+        out = Path(out_dir)
+        publish_files(out, frame_files(OutputLayout(out), outcome.trajectory, outcome.stem))
 
 
 @task(name="label-frames", cache_policy=NO_CACHE, retries=0)
@@ -59,7 +69,7 @@ def label_batch_task(
         OutputLayout(Path(out_dir)),
         truth_lut=truth_lut,
         fingerprint=fingerprint,
-        on_frame=lambda o: runtime.Progress.advance(1, f"{o.trajectory}/{o.stem} {o.status}"),
+        on_frame=lambda o: _finished(out_dir, o),
     )
     for o in outcomes:
         if o.status == "failed":

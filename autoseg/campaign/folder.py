@@ -92,6 +92,9 @@ def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Ca
     if not ids:
         raise CampaignError(f"{traj_root} holds no trajectory folders")
     geoid = campaign_geoid(config, root)  # a missing grid fails here, before any work
+    from autoseg.storage.campaigns import remote_of
+
+    remote = remote_of(root)  # a campaign staged from a store: frames are its objects
     trajs = [
         read_trajectory(
             traj_root / i,
@@ -99,6 +102,7 @@ def load_campaign(root: str | Path, trajectories: list[str] | None = None) -> Ca
             max_gap_s=config.poses.max_gap_s,
             campaign=root,
             gimbal_frame=config.gimbal.frame,
+            remote=remote,
         )
         for i in ids
     ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -16,6 +17,9 @@ from autoseg.config import (
 )
 from autoseg.geo.datum import GeoidGrid, GeoidGridError
 from autoseg.geo.rotations import quat_multiply
+
+if TYPE_CHECKING:
+    from autoseg.storage.campaigns import RemoteCampaign
 
 FRAME_COLUMNS = ("frame", "timestamp")
 
@@ -33,6 +37,20 @@ class Frame:
     stem: str
     timestamp: float
     label_path: Path | None
+    #: the frame's object URL when the campaign lives in a store (read when labelled)
+    url: str | None = None
+    #: the ground truth's object URL, likewise (``label_path`` is then where it would be staged)
+    label_url: str | None = None
+
+    @property
+    def source(self) -> str | Path:
+        """What to read the frame from: its object URL, else its file."""
+        return self.url or self.path
+
+    @property
+    def label_source(self) -> str | Path | None:
+        """What to read the ground truth from: its object URL, else its file (``None``: none)."""
+        return self.label_url or self.label_path
 
 
 @dataclass(frozen=True)
@@ -194,9 +212,20 @@ def _skip_reason(
             f"{gimbal.line(k + 1)}), longer than poses.max_gap_s = {max_gap_s} s; the "
             "attitude is not interpolated across it"
         )
-    if not frame.path.exists():
+    if frame.url is None and not frame.path.exists():
         return f"{where}: frame file {frame.path} is missing"
     return None
+
+
+def _object_urls(
+    remote: RemoteCampaign | None, trajectory: str, frame: Path, label: str
+) -> tuple[str | None, str | None]:
+    """The object URLs of a frame and its ground truth in a remote campaign (absent: ``None``)."""
+    if remote is None:
+        return None, None
+    base = f"trajectories/{trajectory}"
+    names = (f"{base}/{frame.as_posix()}", f"{base}/labels/{label}")
+    return tuple(remote.url_of(n) if remote.has(n) else None for n in names)  # type: ignore[return-value]
 
 
 def read_trajectory(
@@ -206,6 +235,7 @@ def read_trajectory(
     max_gap_s: float = DEFAULT_MAX_POSE_GAP_S,
     campaign: Path | None = None,
     gimbal_frame: str = "body",
+    remote: RemoteCampaign | None = None,
 ) -> Trajectory:
     """Read ``frames.csv`` and ``poses.csv`` of one trajectory folder, validating both.
 
@@ -215,7 +245,8 @@ def read_trajectory(
     trajectory. With ``campaign`` (the campaign folder, resolved) every file read must stay inside
     it after resolving symlinks. An optional ``gimbal.csv`` (read as ``gimbal_frame``, campaign.yaml
     ``gimbal.frame``) is validated the same way; frames outside its span or in one of its gaps
-    are skipped too.
+    are skipped too. With ``remote`` (a campaign staged from a store) frames and labels are
+    the store's objects, named by URL (:attr:`Frame.url`), looked up in its listing.
     """
     boundary = campaign.resolve() if campaign is not None else None
     for name in ("poses.csv", "frames.csv"):
@@ -246,7 +277,9 @@ def read_trajectory(
         _inside(root / rel, boundary, "frame", where)
         if label.exists():
             _inside(label, boundary, "ground truth", where)
-        frame = Frame(i, line, root / rel, stem, float(ts), label if label.exists() else None)
+        urls = _object_urls(remote, root.name, rel, label.name)
+        has_label = label.exists() or urls[1] is not None
+        frame = Frame(i, line, root / rel, stem, float(ts), label if has_label else None, *urls)
         reason = _skip_reason(frame, where, time_offset_s, poses, gimbal, max_gap_s)
         if reason is None:
             frames.append(frame)

@@ -75,15 +75,23 @@ def write_label_png(path: str | Path, labels: np.ndarray, scheme: ClassScheme) -
 def read_label_png(path: str | Path) -> np.ndarray:
     """Read a label PNG (palette or greyscale) as uint8 ``(H, W)`` class ids.
 
+    ``path`` may be an object URL in a store (``az://...``, :func:`autoseg.storage.read_url`).
+
     Raises:
         FileNotFoundError: the file does not exist.
         ValueError: the file is not an 8-bit palette or greyscale PNG (e.g. an RGB rendering).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"label image {path} does not exist")
+    src: Path | io.BytesIO
+    if isinstance(path, str) and "://" in path:
+        from autoseg.storage import read_url
+
+        src = io.BytesIO(read_url(path))
+    else:
+        path = src = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"label image {path} does not exist")
     try:
-        with Image.open(path) as img:
+        with Image.open(src) as img:
             img.load()
             if img.mode not in ("P", "L"):
                 raise ValueError(

@@ -36,12 +36,13 @@ from autoseg.results import FrameOutcome
 
 
 def _read_truth(frame: Frame, lut: np.ndarray, shape: tuple[int, int]) -> np.ndarray | None:
-    if frame.label_path is None:
+    source = frame.label_source
+    if source is None:
         return None
-    truth = read_label_png(frame.label_path)
+    truth = read_label_png(source)
     if truth.shape != shape:
         raise ValueError(
-            f"ground truth {frame.label_path} is {truth.shape[1]}x{truth.shape[0]}, the frame "
+            f"ground truth {source} is {truth.shape[1]}x{truth.shape[0]}, the frame "
             f"{shape[1]}x{shape[0]}; labels must be in the raw frame geometry"
         )
     return lut[truth]
@@ -131,7 +132,7 @@ def label_frames(  # noqa: C901 (the per-frame loop: reuse, label, score, record
                 outcome = None  # a damaged record: redo the frame
         if outcome is None:
             try:
-                raw = thermal.read_frame(frame.path)
+                raw = thermal.read_frame(frame.source)  # a store's object: read now
                 result = labeler.label(raw, pose)
                 assert result.confidence is not None
                 written = result.refined

@@ -48,3 +48,12 @@ def s3_env(moto_s3, monkeypatch):
     for k, v in moto_s3.env.items():
         monkeypatch.setenv(k, v)
     return moto_s3
+
+
+@pytest.fixture(scope="session")
+def prefect_harness():
+    """A temporary Prefect API for the flows of this session (about 10 s to start)."""
+    from prefect.testing.utilities import prefect_test_harness
+
+    with prefect_test_harness(server_startup_timeout=60):
+        yield
