@@ -271,11 +271,17 @@ def run(
         str,
         typer.Argument(
             help="campaign folder (campaign.yaml + trajectories/) or a store URL: az://, s3://, "
-            "gs:// (docs/operations.md)"
+            "gs:// (docs/operations.md)",
         ),
     ],
     out: Annotated[
-        str, typer.Option("--out", "-o", help="output folder or a store URL (az://, s3://, gs://)")
+        str,
+        typer.Option(
+            "--out",
+            "-o",
+            metavar="PATH|URL",
+            help="output folder or a store URL (az://, s3://, gs://)",
+        ),
     ],
     refiner: Annotated[
         RefinerName,

@@ -95,7 +95,7 @@ def test_every_help_shows_click_type_names():
     run_help = CliRunner().invoke(app, ["run", "--help"], env={"COLUMNS": "250"}).output
     assert "Usage: root run [OPTIONS] CAMPAIGN" in run_help
     rows = {m[1]: line for line in run_help.splitlines() if (m := re.search(r"(--[a-z-]+)", line))}
-    assert " PATH " in rows["--out"] and " TEXT " in rows["--dask"]
+    assert " PATH|URL " in rows["--out"] and " TEXT " in rows["--dask"]
     assert "INTEGER [x>=1]" in rows["--batch-size"]
     assert "FLOAT [0.0<=x<=1.0]" in rows["--ignore-below"]
     assert "[cm6|cm5|cm3]" in rows["--class-set"]
