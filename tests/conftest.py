@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import tempfile
 
@@ -41,6 +42,17 @@ def pytest_collection_modifyitems(config, items):
         folder = os.path.relpath(str(item.path), root).split(os.sep)[0]
         if uses or folder in SERVICE_FOLDERS:
             item.add_marker(pytest.mark.services(*sorted(uses) or [folder]))
+
+
+def pytest_collection_finish(session):
+    """Move what collection imported (torch, Prefect, MLflow, ...: ~700k objects) out of the GC.
+
+    Every full collection (pyrender calls ``gc.collect()`` for each renderer it closes) then
+    scans only the objects the tests made: ~0.5 s each otherwise, 27 of the fast tier's ~110 s
+    of CPU. Nothing a test makes is frozen, so its garbage is still collected.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 @pytest.fixture(scope="session")
