@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -40,11 +41,13 @@ def test_the_same_seed_trains_the_same_weights(fake_run, tmp_path):
     data.splits["val"][:] = data.splits["val"][:1]
     data.splits["test"][:] = data.splits["test"][:1]
     a = train(data, tmp_path / "a", _tiny_config())
-    b = train(data, tmp_path / "b", _tiny_config())
+    # the repeats train on the same frames and score nothing (scoring changes no weight)
+    bare = replace(data, splits={**data.splits, "val": [], "test": []})
+    b = train(bare, tmp_path / "b", _tiny_config())
     assert a.history[0].train_loss == b.history[0].train_loss
     wa, wb = load_file(a.checkpoint), load_file(b.checkpoint)
-    assert all(torch.equal(wa[k], wb[k]) for k in wa)
-    c = train(data, tmp_path / "c", _tiny_config(seed=8))
+    assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
+    c = train(bare, tmp_path / "c", _tiny_config(seed=8))
     assert c.history[0].train_loss != a.history[0].train_loss
     written = json.loads((tmp_path / "a" / "metrics.json").read_text())
     assert written["best_epoch"] == 1 and set(written["test"]) == {"cm6", "cm5", "cm3"}
