@@ -41,18 +41,43 @@ class FolderScan:
 
     Attributes:
         name: the folder's name (the campaign's id in the inbox).
-        path: the folder.
-        files: ``{relative path: [size, mtime_ns]}`` of every file in it (the marker excluded).
+        path: the folder, or the campaign's URL in a bucket inbox.
+        files: ``{relative path: [size, mtime_ns]}`` of every file in it (the marker excluded;
+            a bucket's objects: ``[size, ETag digest]``).
         missing: problems that keep it from being complete (no ``campaign.yaml``, listed frames
             not there yet), in words.
         marker: whether a ``READY`` marker exists.
     """
 
     name: str
-    path: Path
+    path: Path | str
     files: dict[str, list[int]]
     missing: list[str]
     marker: bool
+
+
+def scans(inbox: Path | str, state_dir: Path | None = None) -> list[FolderScan]:
+    """One scan per campaign of an inbox folder, or of a bucket prefix (``az://``, ``s3://``...).
+
+    A bucket inbox is listed once (:func:`autoseg.storage.inbox.scan_prefix`); credentials come
+    from the store's environment and never appear in a scan.
+    """
+    if isinstance(inbox, str) and "://" in inbox:
+        from autoseg.storage import is_remote
+        from autoseg.storage.inbox import scan_prefix
+
+        if is_remote(inbox):
+            return scan_prefix(inbox)
+    return [scan_folder(p) for p in discover(Path(inbox), state_dir)]
+
+
+def scan_key(scan: FolderScan) -> str:
+    """The version key of a ready campaign: its manifest hash (a bucket's: names, sizes, ETags)."""
+    if isinstance(scan.path, str):
+        from autoseg.storage.inbox import listing_key
+
+        return listing_key(scan.files)
+    return manifest_hash(scan.path)
 
 
 def _listed_frames(trajectory: Path) -> list[Path] | None:
@@ -195,7 +220,7 @@ class Decision:
     """
 
     name: str
-    path: Path
+    path: Path | str
     action: Action
     key: str | None = None
     reason: str = ""
@@ -206,16 +231,16 @@ def _now() -> str:
 
 
 def plan(  # noqa: C901 (the inbox's state machine: one branch per folder state)
-    inbox: Path,
+    inbox: Path | str,
     ledger: Ledger,
-    validate: Callable[[Path], None],
+    validate: Callable[[Path | str], None],
     *,
     max_attempts: int = 3,
 ) -> list[Decision]:
     """Scan ``inbox`` and decide per campaign folder; updates the ledger's scans (not saved).
 
     Args:
-        inbox: the inbox folder.
+        inbox: the inbox folder, or a bucket prefix URL (:func:`scans`).
         ledger: the state of earlier scans; its entries' ``files`` are replaced by this scan's.
         validate: raises ``ValueError`` (e.g. :class:`autoseg.config.CampaignError`) with a
             message when a campaign is invalid.
@@ -226,8 +251,8 @@ def plan(  # noqa: C901 (the inbox's state machine: one branch per folder state)
         records the outcome with :func:`record_submitted` / :func:`record_submit_failure`.
     """
     decisions: list[Decision] = []
-    for folder in discover(inbox, ledger.path.parent):
-        scan = scan_folder(folder)
+    for scan in scans(inbox, ledger.path.parent):
+        folder = scan.path
         entry = ledger.entry(scan.name)
         previous, entry.files = entry.files, scan.files
         if scan.missing and not (scan.marker and "campaign.yaml" in scan.files):
@@ -248,7 +273,7 @@ def plan(  # noqa: C901 (the inbox's state machine: one branch per folder state)
             )
             continue
         try:
-            key = manifest_hash(folder)
+            key = scan_key(scan)
         except OSError as exc:  # a manifest file vanished mid-scan
             decisions.append(
                 Decision(scan.name, folder, "waiting", reason=f"manifest unreadable ({exc})")
@@ -298,7 +323,7 @@ def plan(  # noqa: C901 (the inbox's state machine: one branch per folder state)
     return decisions
 
 
-def pending(inbox: Path, ledger: Ledger) -> list[str]:
+def pending(inbox: Path | str, ledger: Ledger) -> list[str]:
     """Why a scan would act now, per campaign folder; empty when it would change nothing.
 
     Read only and cheap (file stats against the ledger, no hashing, no validation): the check
@@ -309,8 +334,7 @@ def pending(inbox: Path, ledger: Ledger) -> list[str]:
     A folder still missing the same files, and every settled one, is not.
     """
     reasons = []
-    for folder in discover(inbox, ledger.path.parent):
-        scan = scan_folder(folder)
+    for scan in scans(inbox, ledger.path.parent):
         entry = ledger.entries.get(scan.name)
         if entry is None or entry.files != scan.files:
             reasons.append(f"{scan.name}: files changed since the last scan")
@@ -349,6 +373,11 @@ def idempotency_key(decision: Decision) -> str:
     return f"autoseg-inbox/{decision.name}/{decision.key}"
 
 
-def output_folder(out_root: Path, decision: Decision) -> Path:
-    """Where a submitted version's outputs go: ``OUT_ROOT/<campaign>/<key[:12]>``."""
+def output_folder(out_root: Path | str, decision: Decision) -> Path | str:
+    """Where a submitted version's outputs go: ``OUT_ROOT/<campaign>/<key[:12]>``.
+
+    A store URL ``out_root`` (``az://...``) gives a URL below it.
+    """
+    if isinstance(out_root, str) and "://" in out_root:
+        return f"{out_root.rstrip('/')}/{decision.name}/{str(decision.key)[:12]}"
     return Path(out_root) / decision.name / str(decision.key)[:12]

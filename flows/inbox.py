@@ -25,14 +25,26 @@ from prefect.states import Completed, Failed, State
 
 from autoseg import inbox as lib
 from autoseg.campaign import load_campaign
+from autoseg.settings import cache_dir
+from autoseg.storage import StorageError, is_remote
+from autoseg.storage.campaigns import local_campaign
 from autoseg_flows.parameters import ClassSet, Refiner
 
 CAMPAIGN_DEPLOYMENT = "label-campaign/campaign"
 INBOX_DEPLOYMENT = "campaign-inbox/inbox"
 
 
-def validate_campaign(folder: Path) -> None:
-    """Raise :class:`autoseg.config.CampaignError` when the campaign cannot be labelled."""
+def validate_campaign(folder: Path | str) -> None:
+    """Raise :class:`autoseg.config.CampaignError` when the campaign cannot be labelled.
+
+    A bucket campaign (URL) is staged first (its small files; a store error is a ``ValueError``
+    too: the campaign is recorded invalid with the one-line reason until it changes).
+    """
+    if isinstance(folder, str):
+        try:
+            folder = local_campaign(folder, cache_dir())
+        except StorageError as exc:
+            raise ValueError(str(exc)) from None
     camp = load_campaign(folder)
     if camp.frame_count == 0:
         raise ValueError(
@@ -79,8 +91,9 @@ def inbox_flow(
     """Scan an inbox folder and start a campaign flow run for each new or changed campaign.
 
     Args:
-        inbox: folder field campaigns are copied into (one sub-folder per campaign).
-        out_root: outputs go to OUT_ROOT/<campaign>/<manifest hash[:12]>.
+        inbox: folder field campaigns are copied into (one sub-folder per campaign), or a
+            bucket prefix (``az://container/inbox``, ``s3://...``: one prefix per campaign).
+        out_root: outputs go to OUT_ROOT/<campaign>/<manifest hash[:12]> (a folder or a URL).
         refiner: refiner of the started campaign runs.
         class_set: class set of the started campaign runs.
         deployment: the campaign deployment, "flow name/deployment name".
@@ -94,8 +107,7 @@ def inbox_flow(
         before the scan fails).
     """
     logger = get_run_logger()
-    inbox_dir = Path(inbox).resolve()
-    state = Path(state_dir).resolve() if state_dir else inbox_dir / lib.STATE_DIR
+    inbox_dir, state = _inbox_and_state(inbox, state_dir)
     ledger = lib.Ledger.load(state / "ledger.json")
     decisions = lib.plan(inbox_dir, ledger, validate_campaign, max_attempts=max_attempts)
     ledger.save()
@@ -103,12 +115,12 @@ def inbox_flow(
     for d in decisions:
         if d.action != "submit":
             continue
-        out = lib.output_folder(Path(out_root).resolve(), d)
+        out = lib.output_folder(out_root if is_remote(out_root) else Path(out_root).resolve(), d)
         try:
             run = run_deployment(
                 deployment,
                 parameters={
-                    "campaign": str(d.path.resolve()),
+                    "campaign": d.path if isinstance(d.path, str) else str(d.path.resolve()),
                     "out": str(out),
                     "refiner": refiner,
                     "class_set": class_set,
@@ -158,6 +170,19 @@ def inbox_flow(
     return Completed(message=f"{len(runs)} campaign run(s) started", data=result)
 
 
+def _inbox_and_state(inbox: str, state_dir: str | None) -> tuple[Path | str, Path]:
+    """The inbox (a folder resolved, or a bucket URL) and its ledger's folder.
+
+    A bucket inbox keeps its ledger locally: ``$AUTOSEG_CACHE_DIR/stores/inbox/<hash>``.
+    """
+    if is_remote(inbox):
+        key = hashlib.sha256(inbox.rstrip("/").encode()).hexdigest()[:16]
+        default = cache_dir() / "stores" / "inbox" / key
+        return inbox.rstrip("/"), Path(state_dir).resolve() if state_dir else default
+    folder = Path(inbox).resolve()
+    return folder, Path(state_dir).resolve() if state_dir else folder / lib.STATE_DIR
+
+
 def scan_if_changed(
     inbox: str, deployment: str = INBOX_DEPLOYMENT, state_dir: str | None = None
 ) -> str | None:
@@ -167,13 +192,12 @@ def scan_if_changed(
     A started scan carries an idempotency key made of the ledger and the folders' file stats:
     checks repeated before a worker runs it find that same run instead of creating another.
     """
-    inbox_dir = Path(inbox).resolve()
-    state = Path(state_dir).resolve() if state_dir else inbox_dir / lib.STATE_DIR
+    inbox_dir, state = _inbox_and_state(inbox, state_dir)
     ledger_path = state / "ledger.json"
     reasons = lib.pending(inbox_dir, lib.Ledger.load(ledger_path))
     if not reasons:
         return None
-    seen = {p.name: lib.scan_folder(p).files for p in lib.discover(inbox_dir, state)}
+    seen = {s.name: s.files for s in lib.scans(inbox_dir, state)}
     digest = hashlib.sha256(str(inbox_dir).encode())
     digest.update(ledger_path.read_bytes() if ledger_path.exists() else b"")
     digest.update(json.dumps(seen, sort_keys=True).encode())
@@ -184,7 +208,8 @@ def scan_if_changed(
         as_subflow=False,
         idempotency_key=f"autoseg-inbox-scan:{digest.hexdigest()[:32]}",
         tags=["inbox"],
-        flow_run_name=f"scan {inbox_dir.name}: " + "; ".join(reasons)[:120],
+        flow_run_name=f"scan {str(inbox_dir).rstrip('/').rsplit('/', 1)[-1]}: "
+        + "; ".join(reasons)[:120],
     )
     return str(run.id)
 
