@@ -4,6 +4,7 @@ paths, the mask cache, and the vote on SAM-shaped (overlapping, holed, partial) 
 from __future__ import annotations
 
 import pickle
+import shutil
 
 import numpy as np
 import pytest
@@ -36,6 +37,14 @@ def tiny_ckpt(tmp_path_factory):
     return write_tiny_sam_checkpoint(tmp_path_factory.mktemp("sam") / "tiny_sam.pth", seed=0)
 
 
+@pytest.fixture(scope="module")
+def first_run(tiny_ckpt, tmp_path_factory):
+    """``(generator, segments, cache dir)``: SAM once on :func:`_frame` with a mask cache."""
+    cache = tmp_path_factory.mktemp("sam-cache")
+    gen = _gen(tiny_ckpt, cache_dir=cache)
+    return gen, gen.generate(_frame()), cache
+
+
 def _frame(seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     yy, xx = np.mgrid[0:H, 0:W]
@@ -52,10 +61,9 @@ def _gen(ckpt, **kw) -> SamGenerator:
 # --- the real model through the real generator --------------------------------------------------
 
 
-def test_tiny_sam_masks_come_back_and_vote_runs(tiny_ckpt):
-    gen = _gen(tiny_ckpt)
+def test_tiny_sam_masks_come_back_and_vote_runs(first_run):
+    gen, seg, _ = first_run
     assert gen.model_type == "custom" and gen.device == "cpu" and gen.precision == "fp32"
-    seg = gen.generate(_frame())
     assert seg.masks is not None and seg.masks.dtype == bool
     assert seg.masks.shape[1:] == (H, W) and seg.count >= 1
     areas = seg.masks.sum(axis=(1, 2))
@@ -252,22 +260,26 @@ def test_mask_cache_hit_and_miss(tiny_ckpt, tmp_path, monkeypatch):
     np.testing.assert_array_equal(load_masks(paths[0]).masks, first.masks)
 
 
-def test_torn_cache_entry_is_a_miss(tiny_ckpt, tmp_path):
-    img = _frame(5)
+def test_torn_cache_entry_is_a_miss(tiny_ckpt, first_run, tmp_path):
+    img = _frame()
     gen = _gen(tiny_ckpt, cache_dir=tmp_path)
     gen.cache.path(img).parent.mkdir(parents=True)
     gen.cache.path(img).write_bytes(b"not an npz")
     seg = gen.generate(img)
+    np.testing.assert_array_equal(seg.masks, first_run[1].masks)  # computed again
     np.testing.assert_array_equal(load_masks(gen.cache.path(img)).masks, seg.masks)
 
 
-def test_a_corrupted_mask_cache_entry_is_removed_and_computed_again(tiny_ckpt, tmp_path, caplog):
+def test_a_corrupted_mask_cache_entry_is_removed_and_computed_again(
+    tiny_ckpt, first_run, tmp_path, caplog
+):
     """Bytes flipped in a cached ``.npz``: its SHA-256 fails, SAM runs again, the entry is rewritten."""
     from autoseg.outputs.checksum import sealed_damage, sidecar
 
-    img = _frame(6)
-    gen = _gen(tiny_ckpt, cache_dir=tmp_path)
-    first = gen.generate(img)
+    img = _frame()
+    _, first, written = first_run
+    shutil.copytree(written, tmp_path / "cache")  # the entry (and sidecar) the first run wrote
+    gen = _gen(tiny_ckpt, cache_dir=tmp_path / "cache")
     path = gen.cache.path(img)
     assert sidecar(path).is_file() and sealed_damage(path) is None
     good = path.read_bytes()
