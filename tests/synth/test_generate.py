@@ -19,11 +19,10 @@ from autoseg.synth.noise import fbm
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory) -> tuple[Path, float]:
-    out = tmp_path_factory.mktemp("tiny")
-    start = time.perf_counter()
-    generate_campaign(out, seed=0, preset="tiny")
-    return out, time.perf_counter() - start
+def tiny(tiny_campaign) -> tuple[Path, int]:
+    """The session's tiny campaign (tests/conftest.py) and the seed it was generated with."""
+    seed = yaml.safe_load((tiny_campaign / "campaign.yaml").read_text())["synth"]["seed"]
+    return tiny_campaign, seed
 
 
 def _digest(root: Path) -> dict[str, str]:
@@ -36,12 +35,13 @@ def _digest(root: Path) -> dict[str, str]:
 
 @pytest.mark.slow  # generates the tiny campaign twice more (22 s on the shared machine)
 def test_deterministic_for_a_seed(tiny, tmp_path):
-    root, seconds = tiny
-    print(f"tiny preset generated in {seconds:.1f} s")
-    generate_campaign(tmp_path, seed=0, preset="tiny")
+    root, seed = tiny
+    start = time.perf_counter()
+    generate_campaign(tmp_path, seed=seed, preset="tiny")
+    print(f"tiny preset generated in {time.perf_counter() - start:.1f} s")
     assert _digest(tmp_path) == _digest(root)
-    other = tmp_path / "seed1"
-    generate_campaign(other, seed=1, preset="tiny", frames=1)
+    other = tmp_path / "other-seed"
+    generate_campaign(other, seed=seed + 1, preset="tiny", frames=1)
     a = cv2.imread(
         str(root / "trajectories/t01_along_river/labels/000000.png"), cv2.IMREAD_UNCHANGED
     )
@@ -165,8 +165,8 @@ def test_10m_landcover_differs_from_truth_realistically(tiny):
 
 
 def test_ellipsoid_altitude_mode(tmp_path, tiny):
-    root, _ = tiny
-    generate_campaign(tmp_path, seed=0, preset="tiny", altitude_mode="ellipsoid")
+    root, seed = tiny
+    generate_campaign(tmp_path, seed=seed, preset="tiny", altitude_mode="ellipsoid")
     cfg = load_config(tmp_path / "campaign.yaml")
     assert cfg.poses.altitude == "ellipsoid" and cfg.poses.geoid_height_m == pytest.approx(-32.6)
     a = pd.read_csv(root / "trajectories/t01_along_river/poses.csv")["alt"]
@@ -215,8 +215,8 @@ def _dem_sampler(path: Path):
 
 
 def test_above_takeoff_altitude_mode(tmp_path, tiny):
-    root, _ = tiny
-    generate_campaign(tmp_path, seed=0, preset="tiny", altitude_mode="above_takeoff")
+    root, seed = tiny
+    generate_campaign(tmp_path, seed=seed, preset="tiny", altitude_mode="above_takeoff")
     rel, ortho = load_campaign(tmp_path), load_campaign(root)
     assert (
         rel.config.poses.altitude == "above_takeoff"
