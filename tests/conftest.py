@@ -56,6 +56,16 @@ def pytest_collection_finish(session):
 
 
 @pytest.fixture(scope="session")
+def prefect_harness():
+    """A temporary Prefect API for the flows of this session (10 s to start on an idle machine;
+    the 300 s cap is for the loaded 2-core one). Tests using it are marked ``services``."""
+    from prefect.testing.utilities import prefect_test_harness
+
+    with prefect_test_harness(server_startup_timeout=300):
+        yield
+
+
+@pytest.fixture(scope="session")
 def tiny_campaign(tmp_path_factory):
     """The `tiny` synthetic campaign (1 trajectory x 4 frames at 160x128), generated once."""
     from autoseg.synth import generate_campaign

@@ -10,14 +10,6 @@ import httpx
 import pytest
 
 
-@pytest.fixture(scope="module")
-def prefect_harness():
-    from prefect.testing.utilities import prefect_test_harness
-
-    with prefect_test_harness(server_startup_timeout=120):
-        yield
-
-
 @pytest.mark.slow
 @pytest.mark.services
 def test_every_deployment_applies_with_the_form_its_flow_needs(prefect_harness, tmp_path):

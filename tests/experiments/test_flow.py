@@ -9,14 +9,6 @@ import pytest
 from typer.testing import CliRunner
 
 
-@pytest.fixture(scope="module")
-def prefect_harness():
-    from prefect.testing.utilities import prefect_test_harness
-
-    with prefect_test_harness(server_startup_timeout=300):
-        yield
-
-
 @pytest.mark.slow
 def test_pose_error_from_the_cli(prefect_harness, tiny_campaign, tmp_path):
     """2 sigmas x 2 seeds: a 30 m horizontal error costs mIoU; tables, plot and runs exist."""

@@ -8,14 +8,6 @@ import shutil
 import pytest
 
 
-@pytest.fixture(scope="module")
-def prefect_harness():
-    from prefect.testing.utilities import prefect_test_harness
-
-    with prefect_test_harness(server_startup_timeout=300):
-        yield
-
-
 @pytest.mark.slow
 def test_calibrate_records_the_estimate_then_labels(prefect_harness, tiny_campaign, tmp_path):
     """The tiny campaign is well calibrated (and too small to change): recorded, left alone."""

@@ -16,14 +16,6 @@ from autoseg.sources.retry import NoCoverageError, TransientAcquisitionError
 from autoseg_tasks.terrain import prepare_terrain_task, retry_if_transient
 
 
-@pytest.fixture(scope="module")
-def prefect_harness():
-    from prefect.testing.utilities import prefect_test_harness
-
-    with prefect_test_harness(server_startup_timeout=60):
-        yield
-
-
 @pytest.mark.parametrize(
     ("exc", "retry"),
     [

@@ -9,14 +9,6 @@ import pytest
 import rasterio
 
 
-@pytest.fixture(scope="module")
-def prefect_harness():
-    from prefect.testing.utilities import prefect_test_harness
-
-    with prefect_test_harness(server_startup_timeout=300):
-        yield
-
-
 @pytest.mark.slow
 def test_two_pass_writes_the_corrected_map_and_both_passes(
     prefect_harness, tiny_campaign, tmp_path
