@@ -2,9 +2,13 @@
 
     .venv/bin/python bench/bench_trajectory.py --campaign demo/campaign --trajectory t01_along_river
     .venv/bin/python bench/bench_trajectory.py --preset small          # generates a campaign
+    .venv/bin/python bench/bench_trajectory.py --campaign C --trajectory all \
+        --refiners none,crf,crf:downsample=1                 # refiner options after a colon
 
-Runs ``campaign_flow`` (embedded Prefect, MLflow off) for each refiner on one trajectory, then
-prints wall time, frames per second and the median per-stage times from the frame records.
+Runs ``campaign_flow`` (embedded Prefect, MLflow off) for each refiner on one trajectory (or all),
+then prints wall time, frames per second, the load average and the median per-stage times from the
+frame records. ``NAME:KEY=VALUE/KEY=VALUE`` passes refiner options (YAML scalars), e.g.
+``crf:downsample=1`` for the full-resolution frame CRF.
 """
 
 from __future__ import annotations
@@ -17,6 +21,17 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
+
+
+def refiner_spec(spec: str) -> tuple[str, dict]:
+    """``"crf:downsample=1/iterations=8"`` -> ``("crf", {"downsample": 1, "iterations": 8})``."""
+    name, _, opts = spec.partition(":")
+    options = {}
+    for item in filter(None, opts.split("/")):
+        key, _, value = item.partition("=")
+        options[key] = yaml.safe_load(value)
+    return name, options
 
 
 def main() -> None:
@@ -24,7 +39,7 @@ def main() -> None:
     parser.add_argument("--campaign", type=Path)
     parser.add_argument("--preset", default="small")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--trajectory", default=None, help="default: the first")
+    parser.add_argument("--trajectory", default=None, help="default: the first; all: every one")
     parser.add_argument("--refiners", default="none,slic,felzenszwalb")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
@@ -41,40 +56,53 @@ def main() -> None:
     from autoseg_flows.campaign import campaign_flow
 
     camp = load_campaign(campaign)
-    traj = args.trajectory or camp.trajectories[0].id
-    n = len(next(t for t in camp.trajectories if t.id == traj).frames)
+    ids = [t.id for t in camp.trajectories]
+    trajs = ids if args.trajectory == "all" else [args.trajectory or ids[0]]
+    n = sum(len(t.frames) for t in camp.trajectories if t.id in trajs)
     print(
-        f"{camp.config.name} / {traj}: {n} frames of {camp.config.camera.width}x{camp.config.camera.height}, "
-        f"{args.workers} workers\n"
+        f"{camp.config.name} / {', '.join(trajs)}: {n} frames of "
+        f"{camp.config.camera.width}x{camp.config.camera.height}, {args.workers} workers\n"
     )
-    print("| refiner | wall s | frames/s | mesh ms | render ms | preprocess ms | refine ms |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+    print(
+        "| refiner | wall s | frames/s | load | mesh ms | render ms | preprocess ms | refine ms |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     # warm the terrain cache and Prefect's embedded server once
     campaign_flow(
-        str(campaign), str(work / "warm"), refiner="none", trajectories=[traj], track=False
+        str(campaign), str(work / "warm"), refiner="none", trajectories=trajs[:1], track=False
     )
-    for refiner in args.refiners.split(","):
-        out = work / f"out-{refiner}"
+    for i, spec in enumerate(args.refiners.split(",")):
+        refiner, options = refiner_spec(spec)
+        out = work / f"out-{i}-{refiner}"
+        load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
         campaign_flow(
             str(campaign),
             str(out),
             refiner=refiner,
-            trajectories=[traj],
+            refiner_options=options or None,
+            trajectories=trajs,
             workers=args.workers,
             track=False,
         )
         wall = time.perf_counter() - t0
-        recs = [json.loads(p.read_text()) for p in (out / traj / "records").glob("*.json")]
+        load = 0.5 * (load0 + os.getloadavg()[0])
+        recs = [
+            json.loads(p.read_text()) for tr in trajs for p in (out / tr / "records").glob("*.json")
+        ]
         med = {
             k: 1000 * float(np.median([r["timings"][k] for r in recs]))
             for k in ("mesh_s", "render_s", "preprocess_s", "refine_s")
         }
         print(
-            f"| {refiner} | {wall:.1f} | {n / wall:.2f} | {med['mesh_s']:.1f} | {med['render_s']:.1f} | "
+            f"| {spec} | {wall:.1f} | {n / wall:.2f} | {load:.1f} | {med['mesh_s']:.1f} | "
+            f"{med['render_s']:.1f} | "
             f"{med['preprocess_s']:.1f} | {med['refine_s']:.1f} |"
         )
-    print("\nwall time includes Prefect task scheduling, reading frames and writing all outputs")
+    print(
+        "\nwall time includes Prefect task scheduling, reading frames and writing all outputs; "
+        "load: the 1-minute load average, mean of its values at the start and end of the run"
+    )
 
 
 if __name__ == "__main__":

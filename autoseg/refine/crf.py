@@ -95,8 +95,9 @@ class CRFRefiner:
         boundary_width: e-folding distance (pixels) of the confidence's rise away from a boundary.
         downsample: run mean field on a grid this many times coarser (``None``: the preset's
             ``downsample``; 1 = full resolution, the behaviour before presets had the key).
-        upsample: ``unary`` or ``bilinear`` (``None``: the preset's), see
+        upsample: ``bilinear`` or ``unary`` (``None``: the preset's), see
             :mod:`autoseg.crf.dense.multiscale`.
+        iterations: mean-field iterations (``None``: the preset's).
     """
 
     preset: str = "thermal-frame"
@@ -106,6 +107,7 @@ class CRFRefiner:
     boundary_width: float | None = None
     downsample: int | None = None
     upsample: str | None = None
+    iterations: int | None = None
     name: str = field(default="crf", init=False)
 
     def __post_init__(self) -> None:
@@ -138,12 +140,16 @@ class CRFRefiner:
             raise ValueError(f"boundary_width must be > 0 pixels; got {width}")
 
     def _override_resolution(self) -> None:
-        """Apply the ``downsample`` / ``upsample`` options to the preset (validated there)."""
+        """Apply the ``downsample`` / ``upsample`` / ``iterations`` options (validated there)."""
         assert isinstance(self.params, CRFParams)
         if self.downsample is not None:
             self.params = self.params.with_values(downsample=self.downsample)
         if self.upsample is not None:
             self.params = self.params.with_values(upsample=self.upsample)
+        if self.iterations is not None:
+            if isinstance(self.iterations, bool) or not isinstance(self.iterations, int):
+                raise ValueError(f"CRF iterations must be a whole number; got {self.iterations!r}")
+            self.params = self.params.with_values(iterations=self.iterations)
 
     def _unary_settings(self) -> tuple[float, float, float]:
         """``(min_confidence, max_confidence, boundary_width)``, all set by ``__post_init__``."""

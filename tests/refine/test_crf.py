@@ -77,3 +77,39 @@ def test_unary_settings_from_the_preset_refiner_block(tmp_path):
     bad = p.with_values(extra={"refiner": {"min_confidenc": 0.3}})
     with pytest.raises(ValueError, match="unknown refiner keys"):
         CRFRefiner(params=bad)
+
+
+def test_downsampled_mean_field_agrees_with_full_resolution():
+    img, proj, truth = frame(h=512, w=640, seed=1, offset=(9, 12))
+    ok = proj != 255
+    full = CRFRefiner(downsample=1).refine(img, proj)
+    before = mean_iou(np.where(ok, proj, 255), np.where(ok, truth, 255), 6)
+    for mode in ("unary", "bilinear"):
+        coarse = CRFRefiner(downsample=2, upsample=mode).refine(img, proj)
+        # measured: 0.998 of the known pixels on this frame (0.991 on the generated `tune` campaign)
+        assert (coarse[ok] == full[ok]).mean() > 0.99, mode
+        after = mean_iou(np.where(ok, coarse, 255), np.where(ok, truth, 255), 6)
+        assert after > before + 0.1, (mode, before, after)
+        assert (coarse[~ok] == 255).all() and set(np.unique(coarse[ok])) <= set(np.unique(proj[ok]))
+    # the negative control: labels of a frame shifted further disagree far more than that
+    img2, proj2, _ = frame(h=512, w=640, seed=1, offset=(30, 40))
+    other = CRFRefiner(downsample=2).refine(img2, proj2)
+    both = ok & (proj2 != 255)
+    assert (other[both] == full[both]).mean() < 0.97
+
+
+def test_resolution_options_override_the_preset_and_are_validated():
+    assert CRFRefiner().params.downsample == 2  # the thermal-frame preset's default
+    assert CRFRefiner(downsample=1).params.downsample == 1  # the full-resolution CRF
+    assert CRFRefiner(upsample="unary").params.upsample == "unary"
+    with pytest.raises(ValueError, match="downsample must be a whole number from 1"):
+        CRFRefiner(downsample=0)
+    with pytest.raises(ValueError, match="downsample must be a whole number from 1"):
+        make_refiner("crf", downsample=1.5)
+    with pytest.raises(ValueError, match="upsample must be one of"):
+        CRFRefiner(upsample="nearest")
+    assert CRFRefiner(iterations=3).params.iterations == 3
+    with pytest.raises(ValueError, match="iterations must be >= 1"):
+        CRFRefiner(iterations=0)
+    with pytest.raises(ValueError, match="iterations must be a whole number"):
+        CRFRefiner(iterations="5")

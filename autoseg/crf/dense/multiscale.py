@@ -6,13 +6,15 @@ each direction (``f x f`` block means of the probabilities and the imagery, posi
 divided by ``f``, the band bandwidths and weights unchanged: with symmetric normalisation a
 message is a kernel-weighted *average* of the neighbours' marginals, so it does not depend on how
 many pixels a kernel covers) the same kernels cost about ``f^2`` less. The coarse marginals ``Q``
-are upsampled bilinearly (pixel centres aligned) and, by default, the fine unary is put back::
+are upsampled bilinearly (pixel centres aligned, ``upsample="bilinear"``, the default), or, with
+``upsample="unary"``, the fine prior is put back after the upsampling::
 
     log Q_full = log up(Q_coarse) + log p_full - log up(p_coarse)   (then renormalised)
 
 i.e. the coarse grid supplies the pairwise message and the full-resolution prior keeps its own
-detail; ``upsample="bilinear"`` takes ``up(Q_coarse)`` alone. Labels are the arg-max at full
-resolution either way.
+detail. Labels are the arg-max at full resolution either way. On the generated campaigns
+(docs/crf.md) ``unary`` agrees slightly more often with the full-resolution CRF but scores a
+little lower mIoU than ``bilinear``.
 """
 
 from __future__ import annotations
@@ -91,7 +93,7 @@ def coarse_dense_crf(
         eps=eps,
     )
     q_up = upsample_bilinear(q, f, (h, w))
-    if params.upsample == "bilinear":
+    if params.upsample != "unary":
         return q_up
     p = np.asarray(probs, dtype=np.float32)
     q_up *= (p + _TINY) / (upsample_bilinear(pc, f, (h, w)) + _TINY)

@@ -38,7 +38,7 @@ _PRESET_KEYS = {
 }
 
 #: How :mod:`autoseg.crf.dense.multiscale` brings coarse marginals back to full resolution.
-UPSAMPLE_MODES = ("unary", "bilinear")
+UPSAMPLE_MODES = ("bilinear", "unary")
 
 
 @dataclass(frozen=True)
@@ -55,8 +55,9 @@ class CRFParams:
         iterations: mean-field iterations.
         downsample: mean field on a grid this many times coarser in each direction (1 = full
             resolution; :mod:`autoseg.crf.dense.multiscale`); labels stay at full resolution.
-        upsample: how coarse marginals return to full resolution: ``unary`` (bilinear, then the
-            full-resolution prior put back) or ``bilinear`` (alone). Unused when ``downsample`` is 1.
+        upsample: how coarse marginals return to full resolution: ``bilinear`` (alone) or
+            ``unary`` (bilinear, then the full-resolution prior put back). Unused when
+            ``downsample`` is 1.
         name: preset name (informative).
         bands: band names the ``theta_beta`` entries refer to (informative, checked by callers).
         extra: the preset's remaining descriptive keys (description, source, units).
@@ -70,7 +71,7 @@ class CRFParams:
     theta_height: float | None = None
     iterations: int = 5
     downsample: int = 1
-    upsample: str = "unary"
+    upsample: str = "bilinear"
     name: str = "custom"
     bands: tuple[str, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
@@ -190,7 +191,7 @@ def params_from_dict(data: Mapping[str, Any], *, origin: str = "<dict>") -> CRFP
             theta_height=None if data.get("theta_height") is None else float(data["theta_height"]),
             iterations=int(data.get("iterations", 5)),
             downsample=_whole(data.get("downsample", 1), "downsample"),
-            upsample=str(data.get("upsample", "unary")),
+            upsample=str(data.get("upsample", "bilinear")),
             name=str(data.get("name", Path(origin).stem)),
             bands=tuple(data.get("bands") or ()),
             extra=extra,
