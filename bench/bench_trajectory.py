@@ -6,8 +6,8 @@
         --refiners none,crf,crf:downsample=1                 # refiner options after a colon
 
 Runs ``campaign_flow`` (embedded Prefect, MLflow off) for each refiner on one trajectory (or all),
-then prints wall time, frames per second, the load average and the median per-stage times from the
-frame records. ``NAME:KEY=VALUE/KEY=VALUE`` passes refiner options (YAML scalars), e.g.
+then prints wall time, frames per second, the process's CPU seconds (all threads) per frame, the
+load average and the median per-stage times from the frame records. ``NAME:KEY=VALUE/KEY=VALUE`` passes refiner options (YAML scalars), e.g.
 ``crf:downsample=1`` for the full-resolution frame CRF.
 """
 
@@ -64,9 +64,10 @@ def main() -> None:
         f"{camp.config.camera.width}x{camp.config.camera.height}, {args.workers} workers\n"
     )
     print(
-        "| refiner | wall s | frames/s | load | mesh ms | render ms | preprocess ms | refine ms |"
+        "| refiner | wall s | frames/s | CPU s / frame | load | mesh ms | render ms | preprocess ms "
+        "| refine ms |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     # warm the terrain cache and Prefect's embedded server once
     campaign_flow(
         str(campaign), str(work / "warm"), refiner="none", trajectories=trajs[:1], track=False
@@ -75,7 +76,7 @@ def main() -> None:
         refiner, options = refiner_spec(spec)
         out = work / f"out-{i}-{refiner}"
         load0 = os.getloadavg()[0]
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         campaign_flow(
             str(campaign),
             str(out),
@@ -85,7 +86,7 @@ def main() -> None:
             workers=args.workers,
             track=False,
         )
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
         load = 0.5 * (load0 + os.getloadavg()[0])
         recs = [
             json.loads(p.read_text()) for tr in trajs for p in (out / tr / "records").glob("*.json")
@@ -95,7 +96,8 @@ def main() -> None:
             for k in ("mesh_s", "render_s", "preprocess_s", "refine_s")
         }
         print(
-            f"| {spec} | {wall:.1f} | {n / wall:.2f} | {load:.1f} | {med['mesh_s']:.1f} | "
+            f"| {spec} | {wall:.1f} | {n / wall:.2f} | {cpu / n:.3f} | {load:.1f} | "
+            f"{med['mesh_s']:.1f} | "
             f"{med['render_s']:.1f} | "
             f"{med['preprocess_s']:.1f} | {med['refine_s']:.1f} |"
         )
