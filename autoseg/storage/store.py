@@ -53,7 +53,14 @@ def filesystem(loc: Location, environ: Mapping[str, str] | None = None) -> Any:
     """
     import fsspec  # type: ignore[import-untyped]
 
-    fs = fsspec.filesystem(_PROTOCOL[loc.kind], **storage_options(loc, environ))
+    options = storage_options(loc, environ)
+    try:
+        fs = fsspec.filesystem(_PROTOCOL[loc.kind], **options)
+    except ImportError as exc:  # gcsfs is not in requirements.txt
+        package = {"az": "adlfs", "s3": "s3fs", "gs": "gcsfs"}.get(loc.kind, "fsspec")
+        raise StorageError(
+            f"{loc.url}: {loc.kind}:// needs the {package} package ({exc}); pip install {package}"
+        ) from None
     if loc.kind == "az" and not getattr(fs, "_autoseg_single_attempt", False):
         _single_attempt_azure(fs)
     return fs
