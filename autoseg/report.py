@@ -28,14 +28,8 @@ from markupsafe import Markup
 
 from autoseg.layout import OutputLayout
 from autoseg.outputs import atomic_write
-from autoseg.results import (
-    CampaignMetrics,
-    RunRecord,
-    TrajectorySummary,
-    read_metrics,
-    read_run_record,
-    read_trajectory_metrics,
-)
+from autoseg.result_files import read_metrics, read_run_record, read_trajectory_metrics
+from autoseg.results import CampaignMetrics, RunRecord, TrajectorySummary
 
 REPORT_NAME = "report.html"
 

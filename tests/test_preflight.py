@@ -15,7 +15,8 @@ from typer.testing import CliRunner
 
 from autoseg.campaign import load_campaign
 from autoseg.preflight import check_local_rasters
-from autoseg.results import RUN_SCHEMA_VERSION, read_run_record
+from autoseg.result_files import read_run_record
+from autoseg.results import RUN_SCHEMA_VERSION
 from autoseg.sources.local import RasterReadError
 from autoseg_app.cli import app
 

@@ -14,21 +14,23 @@ from autoseg import classes
 from autoseg.metrics import confusion_matrix, mean_iou
 from autoseg.outputs import write_json
 from autoseg.refine.registry import RefinerChoice
-from autoseg.results import (
-    RUN_SCHEMA_VERSION,
-    SCHEMA_VERSION,
-    CampaignMetrics,
-    FrameNote,
-    FrameOutcome,
+from autoseg.result_files import (
     MetricsError,
-    RunRecord,
-    RunSettings,
     json_schemas,
     parse_trajectory_metrics,
     read_metrics,
     read_run_record,
     read_trajectory_metrics,
     schema_path,
+)
+from autoseg.results import (
+    RUN_SCHEMA_VERSION,
+    SCHEMA_VERSION,
+    CampaignMetrics,
+    FrameNote,
+    FrameOutcome,
+    RunRecord,
+    RunSettings,
 )
 from autoseg.summaries import campaign_metrics, trajectory_summary
 
@@ -49,11 +51,11 @@ def _outcomes(tid: str, seed: int, frames: int = 3) -> list[FrameOutcome]:
 
 
 def test_shipped_schemas_are_the_models():
-    """The files in autoseg/data are regenerated (python -m autoseg.results) when a model moves."""
+    """The files in autoseg/data are regenerated (python -m autoseg.result_files) when a model moves."""
     for key, schema in json_schemas().items():
         shipped = json.loads(schema_path(key).read_text())
         assert shipped == json.loads(json.dumps(schema)), (
-            f"{schema_path(key)} is stale: run python -m autoseg.results"
+            f"{schema_path(key)} is stale: run python -m autoseg.result_files"
         )
         assert f"/v{SCHEMA_VERSION}/" in shipped["$id"]
 

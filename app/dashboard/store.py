@@ -16,7 +16,7 @@ from mlflow.entities import Run
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
-from autoseg.results import MetricsError, parse_trajectory_metrics
+from autoseg.result_files import MetricsError, parse_trajectory_metrics
 from autoseg_tasks import metric_keys as keys
 
 LEVEL = "tags.`autoseg.level`"

@@ -20,7 +20,8 @@ from autoseg.classes import ClassScheme
 from autoseg.errors import AutosegError
 from autoseg.layout import OutputLayout
 from autoseg.outputs.atomic import atomic_folder
-from autoseg.results import MetricsError, RunRecord, read_run_record
+from autoseg.result_files import MetricsError, read_run_record
+from autoseg.results import RunRecord
 
 
 class ExportError(AutosegError, ValueError):

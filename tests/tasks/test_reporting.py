@@ -9,12 +9,8 @@ import pytest
 
 from autoseg.layout import OutputLayout
 from autoseg.metrics import mean_iou
-from autoseg.results import (
-    CampaignMetrics,
-    FrameNote,
-    TrajectorySummary,
-    read_trajectory_metrics,
-)
+from autoseg.result_files import read_trajectory_metrics
+from autoseg.results import CampaignMetrics, FrameNote, TrajectorySummary
 
 
 @pytest.fixture(scope="module")
