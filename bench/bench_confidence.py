@@ -7,8 +7,10 @@ Steps timed on every frame (after one warm-up frame), median / min / max printed
 * ``protect``: the region and keep-a-class rules after a refiner;
 * ``thermal``: the thermal agreement features alone (per-frame class-conditional histograms of
   the raw frame, :func:`autoseg.confidence.thermal_agreement`);
-* ``features``: the base confidence features (two distance transforms, the thermal agreement and
-  array arithmetic, :func:`autoseg.confidence.base_features`);
+* ``contrast``: the local thermal contrast alone (31 and 63 pixel windows on a 4-pixel block
+  grid, :func:`autoseg.confidence.local_thermal_contrast`);
+* ``features``: the base confidence features (two distance transforms, the thermal agreement, the
+  local contrast and array arithmetic, :func:`autoseg.confidence.base_features`);
 * ``tables``: the shipped lookup-table model's probability from those features alone;
 * ``confidence``: the whole uint8 confidence map with the shipped model (features + tables);
 * ``logistic``: the whole map with a logistic model over the stacked features and hinges (the
@@ -38,6 +40,7 @@ from autoseg.confidence import (  # noqa: E402
     PoseSigmas,
     base_features,
     confidence_map,
+    local_thermal_contrast,
     model_for,
     probability,
     thermal_agreement,
@@ -81,6 +84,7 @@ def main() -> None:
             "vote split",
             "protect",
             "thermal",
+            "contrast",
             "features",
             "tables",
             "confidence",
@@ -102,6 +106,8 @@ def main() -> None:
         refined = protect(projected, refined, regions).labels
         t.append(time.perf_counter())
         thermal_agreement(raw, refined)
+        t.append(time.perf_counter())
+        local_thermal_contrast(raw, refined)
         t.append(time.perf_counter())
         kw = dict(regions=regions, depth=depth, purity=purity, focal_px=600.0, thermal=raw)
         phi = base_features(projected, refined, sigmas=PoseSigmas(), **kw)

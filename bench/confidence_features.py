@@ -1,7 +1,7 @@
 """Would more features help the confidence model?  Held-out check on the tuning campaign.
 
 Takes every second frame of /tmp/a10/tune, alternately for fitting the model of
-autoseg/confidence.py and for scoring it (kept-pixel accuracy at 80 % coverage, ECE;
+autoseg/confidence/ and for scoring it (kept-pixel accuracy at 80 % coverage, ECE;
 Felzenszwalb, guarded, CM-6, every 7th pixel),
 with the logistic model's features (``FEATURES``), plus local class agreement in 15 / 61 px windows of the projection and
 31 px of the labels, plus the thermal gradient. Run: .venv/bin/python bench/confidence_features.py

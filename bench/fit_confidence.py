@@ -1,4 +1,4 @@
-"""Fit the per-pixel confidence model (autoseg/confidence.py) on generated tuning campaigns.
+"""Fit the per-pixel confidence model (autoseg/confidence/) on generated tuning campaigns.
 
 The weights must never come from a campaign whose results are reported: fit on campaigns of other
 seeds and sites than the ones in docs/results.md. Every frame is rendered once, the projection is
@@ -104,6 +104,8 @@ TERMS: tuple[tuple[tuple[tuple[str, int], ...], bool], ...] = (
     ((("sky", 2),), True),
     ((("thermal_posterior", 32),), True),
     ((("thermal_margin", 32),), True),
+    ((("thermal_contrast_31", 24),), True),
+    ((("thermal_contrast_63", 24),), True),
     ((("thermal_posterior", 12), ("thermal_margin", 12)), True),
     ((("z_projected", 12), ("agree", 2)), True),
 )

@@ -1,4 +1,4 @@
-"""Per-pixel confidence (autoseg/confidence.py) on hand-built frames."""
+"""Per-pixel confidence (autoseg/confidence/) on hand-built frames."""
 
 import numpy as np
 import pytest
@@ -8,6 +8,7 @@ from autoseg.confidence import (
     DEFAULT_SIGMA_ATTITUDE_DEG,
     DEFAULT_SIGMA_POSITION_M,
     FEATURES,
+    LOGISTIC_INPUTS,
     PRIOR_MODEL,
     Axis,
     ConfidenceModel,
@@ -239,7 +240,10 @@ def test_both_models_take_the_same_base_features():
     base = base_features(projected, projected, **kw)
     assert tuple(base) == BASE_FEATURES
     stacked = features(projected, projected, **kw)
-    for i, f in enumerate(BASE_FEATURES, start=1):
+    # the logistic model stacks the inputs it was fitted on, in its order, after the bias
+    assert FEATURES[1 : 1 + len(LOGISTIC_INPUTS)] == LOGISTIC_INPUTS
+    assert set(LOGISTIC_INPUTS) < set(BASE_FEATURES)
+    for i, f in enumerate(LOGISTIC_INPUTS, start=1):
         np.testing.assert_array_equal(stacked[i], base[f])
     np.testing.assert_allclose(
         probability(base, projected, PRIOR_MODEL), probability(stacked, projected, PRIOR_MODEL)
