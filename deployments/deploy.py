@@ -26,11 +26,15 @@ import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import yaml
 
 from autoseg import settings
+
+if TYPE_CHECKING:
+    from prefect import Flow
+    from prefect.schedules import Schedule
 
 HERE = Path(__file__).resolve().parent
 PREFECT_YAML = HERE / "prefect.yaml"
@@ -81,11 +85,11 @@ def load_config(path: Path = PREFECT_YAML, env: Mapping[str, str] | None = None)
     return config
 
 
-def schedules(deployment: Mapping[str, Any]) -> list:
+def schedules(deployment: Mapping[str, Any]) -> list[Schedule]:
     """The deployment's ``schedules:`` entries as Prefect schedules (cron, interval or rrule)."""
     from prefect.schedules import Cron, Interval, RRule
 
-    out = []
+    out: list[Schedule] = []
     for s in deployment.get("schedules") or []:
         common = {
             "timezone": s.get("timezone"),
@@ -144,7 +148,10 @@ def deploy(config: Mapping[str, Any], only: list[str] | None = None) -> dict[str
     for pool in sorted({d["work_pool"]["name"] for d in wanted}):
         ensure_work_pool(pool)
     for d in wanted:
-        flow = Flow.from_source(source=str(workdir), entrypoint=d["entrypoint"])
+        # from_source is sync-compatible: called outside an event loop it returns the Flow
+        flow = cast(
+            "Flow[..., Any]", Flow.from_source(source=str(workdir), entrypoint=d["entrypoint"])
+        )
         pool = d["work_pool"]
         ids[d["name"]] = str(
             flow.deploy(

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
 from prefect.runtime import deployment
 from prefect.runtime import flow_run as prefect_flow_run
-from prefect.task_runners import ThreadPoolTaskRunner
+from prefect.task_runners import TaskRunner, ThreadPoolTaskRunner
 from pydantic import Field
 
 from autoseg.campaign import Campaign, campaign_root, manifest_hash
@@ -58,6 +58,10 @@ from autoseg_flows.dead_runs import close_runs_killed_before_the_lock, record_pr
 from autoseg_flows.landcover import FIRST_PASS, correct_landcover, corrected_terrain
 from autoseg_flows.parameters import ClassSet, Refiner
 from autoseg_flows.trajectory import trajectory_flow
+
+if TYPE_CHECKING:
+    from prefect import Flow, State
+    from prefect.client.schemas.objects import FlowRun
 from autoseg_tasks import metric_keys, runtime, tracking
 from autoseg_tasks.calibration import calibrate_task
 from autoseg_tasks.report import report_task
@@ -114,7 +118,7 @@ def flow_run_name() -> str:
     return f"{name} | {p.get('refiner', 'auto')} | {p.get('class_set', 'cm6')}"
 
 
-def _end_mlflow_runs(flow, flow_run, state) -> None:  # noqa: ANN001 (Prefect's hook signature)
+def _end_mlflow_runs(flow: Flow[..., Any], flow_run: FlowRun, state: State) -> None:
     """Flow hook: a failed or crashed campaign run leaves no MLflow run RUNNING."""
     tracking.end_open_runs(str(flow_run.id), "FAILED")
 
@@ -135,15 +139,15 @@ def campaign_flow(
     workers: Annotated[int, Field(ge=1)] = 2,
     experiment: str | None = None,
     track: bool = True,
-    refiner_options: dict | None = None,
-    sources: dict | None = None,
+    refiner_options: dict[str, Any] | None = None,
+    sources: dict[str, Any] | None = None,
     dask_address: str | None = None,
     ignore_below: Annotated[float | None, Field(ge=0.0, le=1.0)] = None,
     allow_partial_coverage: bool = False,
     correct_map: bool = False,
     two_pass: bool = False,
     calibrate: bool = False,
-) -> dict:
+) -> dict[str, Any]:
     """Label a field campaign's thermal frames and evaluate them against ground truth.
 
     Args:
@@ -231,7 +235,7 @@ def campaign_flow(
         return result
 
 
-def _close_dead_run(previous: dict | None, logger: Any) -> None:
+def _close_dead_run(previous: dict[str, Any] | None, logger: Any) -> None:
     """Mark the records of a run killed while holding OUT (kill -9) failed / crashed."""
     if not previous:
         return
@@ -258,17 +262,19 @@ def _close_dead_run(previous: dict | None, logger: Any) -> None:
             from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterParentFlowRunId
             from prefect.states import Crashed
 
-            with get_client(sync_client=True) as client:
-                subflows = client.read_flow_runs(  # its trajectory runs were killed with it
+            with get_client(sync_client=True) as prefect:
+                subflows = prefect.read_flow_runs(  # its trajectory runs were killed with it
                     flow_run_filter=FlowRunFilter(
                         parent_flow_run_id=FlowRunFilterParentFlowRunId(any_=[flow_run_id])
                     )
                 )
                 why = f"killed (pid {previous['pid']}) while writing its output"
-                for run in [client.read_flow_run(flow_run_id), *subflows]:
-                    if run.state is not None and not run.state.is_final():
-                        client.set_flow_run_state(run.id, Crashed(message=why), force=True)
-                        logger.warning("marked Prefect flow run %s (%s) crashed", run.id, run.name)
+                for stale in [prefect.read_flow_run(flow_run_id), *subflows]:
+                    if stale.state is not None and not stale.state.is_final():
+                        prefect.set_flow_run_state(stale.id, Crashed(message=why), force=True)
+                        logger.warning(
+                            "marked Prefect flow run %s (%s) crashed", stale.id, stale.name
+                        )
         except Exception as exc:  # another Prefect API: say so, go on
             logger.warning("could not close Prefect flow run %s: %s", flow_run_id, exc)
 
@@ -317,15 +323,15 @@ def _label_campaign(  # noqa: C901 (the flow's body, read top to bottom)
     workers: int,
     experiment: str | None,
     track: bool,
-    refiner_options: dict | None,
-    sources: dict | None,
+    refiner_options: dict[str, Any] | None,
+    sources: dict[str, Any] | None,
     dask_address: str | None,
     ignore_below: float | None,
     allow_partial_coverage: bool = False,
     correct_map: bool = False,
     two_pass: bool = False,
     calibrate: bool = False,
-) -> dict:
+) -> dict[str, Any]:
     """The body of :func:`campaign_flow`, run while it holds the output folder's lock."""
     ids = [t.id for t in camp.trajectories]
     logger.info(
@@ -393,8 +399,9 @@ def _label_campaign(  # noqa: C901 (the flow's body, read top to bottom)
         )
         lock.annotate(mlflow_run_id=parent)  # a rerun after kill -9 marks it failed
 
+    runner: TaskRunner[Any]
     if dask_address:
-        from prefect_dask import DaskTaskRunner
+        from prefect_dask.task_runners import DaskTaskRunner
 
         runner = DaskTaskRunner(address=dask_address)
     else:

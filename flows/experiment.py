@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
@@ -44,6 +44,10 @@ from autoseg_tasks import runtime, tracking
 from autoseg_tasks.experiment import evaluate_cells_task
 from autoseg_tasks.terrain import prepare_terrain_task
 
+if TYPE_CHECKING:
+    from prefect import Flow, State
+    from prefect.client.schemas.objects import FlowRun
+
 Kind = Literal["pose-error", "time-offset", "refiner"]
 #: the refiners of the ``refiner`` kind (``sam`` is added when a checkpoint is configured)
 CPU_REFINERS = ("none", "slic", "felzenszwalb", "crf")
@@ -59,7 +63,7 @@ def _groups(kind: str, cells: list[Cell]) -> list[list[Cell]]:
     return list(by.values())
 
 
-def _end_mlflow_runs(flow, flow_run, state) -> None:  # noqa: ANN001 (Prefect's hook signature)
+def _end_mlflow_runs(flow: Flow[..., Any], flow_run: FlowRun, state: State) -> None:
     tracking.end_open_runs(str(flow_run.id), "FAILED")
 
 
@@ -76,12 +80,12 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
     refiner: Refiner = "auto",
     class_set: ClassSet = "cm6",
     class_sets: list[str] | None = None,
-    refiner_options: dict | None = None,
+    refiner_options: dict[str, Any] | None = None,
     tolerance: Annotated[float, Field(ge=0.0)] = 0.05,
     workers: Annotated[int, Field(ge=1)] = 2,
     experiment: str | None = None,
     track: bool = True,
-) -> dict:
+) -> dict[str, Any]:
     """Run one experiment kind on a campaign and write its table and plot under ``out/<kind>``.
 
     Args:
@@ -157,10 +161,10 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
             },
             tags=tracking.review_tags("experiment", campaign=camp.config.name, kind=kind),
         )
-    records: list[dict] = []
+    records: list[dict[str, Any]] = []
     status = "FAILED"
     try:
-        runner = ThreadPoolTaskRunner(max_workers=max(1, workers))
+        runner: ThreadPoolTaskRunner[Any] = ThreadPoolTaskRunner(max_workers=max(1, workers))
         with runner:
             futures = [
                 runner.submit(

@@ -17,11 +17,15 @@ import hashlib
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
-from prefect import flow, get_run_logger
+from prefect import State, flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
 from prefect.deployments import run_deployment
-from prefect.states import Completed, Failed, State
+from prefect.states import Completed, Failed
+
+if TYPE_CHECKING:
+    from prefect.client.schemas.objects import FlowRun
 
 from autoseg import inbox as lib
 from autoseg.campaign import load_campaign
@@ -116,20 +120,24 @@ def inbox_flow(
         if d.action != "submit":
             continue
         out = lib.output_folder(out_root if is_remote(out_root) else Path(out_root).resolve(), d)
-        try:
-            run = run_deployment(
-                deployment,
-                parameters={
-                    "campaign": d.path if isinstance(d.path, str) else str(d.path.resolve()),
-                    "out": str(out),
-                    "refiner": refiner,
-                    "class_set": class_set,
-                },
-                timeout=0,
-                as_subflow=False,
-                idempotency_key=lib.idempotency_key(d),
-                tags=["inbox"],
-                flow_run_name=f"{d.name} | {refiner} | {class_set} | {d.key[:8]}",
+        try:  # (sync-compatible: called outside an event loop it returns the FlowRun)
+            run = cast(
+                "FlowRun",
+                run_deployment(
+                    deployment,
+                    parameters={
+                        "campaign": d.path if isinstance(d.path, str) else str(d.path.resolve()),
+                        "out": str(out),
+                        "refiner": refiner,
+                        "class_set": class_set,
+                    },
+                    timeout=0,
+                    as_subflow=False,
+                    idempotency_key=lib.idempotency_key(d),
+                    tags=["inbox"],
+                    # a submit decision is a ready folder: it has its manifest hash
+                    flow_run_name=f"{d.name} | {refiner} | {class_set} | {(d.key or '')[:8]}",
+                ),
             )
         except Exception as exc:  # the API refused: retried on the next scans, a few times
             lib.record_submit_failure(ledger, d, f"{type(exc).__name__}: {exc}", max_attempts)
@@ -151,7 +159,10 @@ def inbox_flow(
         key="autoseg-inbox",
         description="autoseg inbox scan",
     )
-    by = lambda a: [d for d in decisions if d.action == a]  # noqa: E731
+
+    def by(action: str) -> list[lib.Decision]:
+        return [d for d in decisions if d.action == action]
+
     result = {
         "submitted": runs,
         "waiting": [d.name for d in by("waiting")],
@@ -201,15 +212,21 @@ def scan_if_changed(
     digest = hashlib.sha256(str(inbox_dir).encode())
     digest.update(ledger_path.read_bytes() if ledger_path.exists() else b"")
     digest.update(json.dumps(seen, sort_keys=True).encode())
-    run = run_deployment(
-        deployment,
-        parameters={"inbox": str(inbox_dir), **({"state_dir": str(state)} if state_dir else {})},
-        timeout=0,
-        as_subflow=False,
-        idempotency_key=f"autoseg-inbox-scan:{digest.hexdigest()[:32]}",
-        tags=["inbox"],
-        flow_run_name=f"scan {str(inbox_dir).rstrip('/').rsplit('/', 1)[-1]}: "
-        + "; ".join(reasons)[:120],
+    run = cast(
+        "FlowRun",
+        run_deployment(
+            deployment,
+            parameters={
+                "inbox": str(inbox_dir),
+                **({"state_dir": str(state)} if state_dir else {}),
+            },
+            timeout=0,
+            as_subflow=False,
+            idempotency_key=f"autoseg-inbox-scan:{digest.hexdigest()[:32]}",
+            tags=["inbox"],
+            flow_run_name=f"scan {str(inbox_dir).rstrip('/').rsplit('/', 1)[-1]}: "
+            + "; ".join(reasons)[:120],
+        ),
     )
     return str(run.id)
 

@@ -8,10 +8,14 @@ the CLI without editing either.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, TypeAlias
 
 from autoseg.classes import class_sets
 from autoseg.refine.registry import refiner_choices
 
-Refiner = Literal[tuple(refiner_choices())]  # type: ignore[valid-type]  # the refiner registry
-ClassSet = Literal[tuple(class_sets())]  # type: ignore[valid-type]  # classes.yaml's class_sets
+if TYPE_CHECKING:  # the names are known at run time only: to a type checker they are strings
+    Refiner: TypeAlias = str
+    ClassSet: TypeAlias = str
+else:
+    Refiner = Literal[tuple(refiner_choices())]  # the refiner registry
+    ClassSet = Literal[tuple(class_sets())]  # classes.yaml's class_sets

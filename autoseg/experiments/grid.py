@@ -7,7 +7,7 @@ deterministic and evaluated once (seed 0) whatever the number of seeds.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from autoseg.experiments.perturb import FACTORS
@@ -61,7 +61,7 @@ class Cell:
 
 
 def pose_error_cells(
-    sigmas: dict[str, Sequence[float]] | None = None,
+    sigmas: Mapping[str, Sequence[float]] | None = None,
     seeds: int = 3,
     class_set: str = "cm6",
 ) -> list[Cell]:
