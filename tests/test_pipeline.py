@@ -40,6 +40,13 @@ def setup(tiny_campaign, tmp_path_factory):
     return camp, traj, poses, make
 
 
+@pytest.fixture(scope="module")
+def unrefined(setup):
+    """One ``refiner="none"`` labeler for the tests below (a labeler labels frame after frame)."""
+    with setup[3]("none") as labeler:
+        yield labeler
+
+
 def test_label_frame_shapes_classes_and_timings(setup):
     camp, traj, poses, make = setup
     from autoseg import thermal
@@ -53,33 +60,30 @@ def test_label_frame_shapes_classes_and_timings(setup):
     assert {"mesh_s", "render_s", "preprocess_s", "refine_s", "total_s"} <= set(result.timings)
 
 
-def test_wrong_frame_size_is_explained(setup):
-    _, _, poses, make = setup
-    with (
-        make("none") as labeler,
-        pytest.raises(ValueError, match="camera in campaign.yaml is 160x128"),
-    ):
-        labeler.label(np.zeros((100, 100), np.uint16), poses[0])
+def test_wrong_frame_size_is_explained(setup, unrefined):
+    poses = setup[2]
+    with pytest.raises(ValueError, match="camera in campaign.yaml is 160x128"):
+        unrefined.label(np.zeros((100, 100), np.uint16), poses[0])
 
 
-def test_rerun_over_an_old_out_reuses_the_records_left_in_frames(setup, tmp_path):
+def test_rerun_over_an_old_out_reuses_the_records_left_in_frames(setup, unrefined, tmp_path):
     """An OUT written before the rename (records in ``<trajectory>/frames/``) keeps its frames."""
-    camp, traj, poses, make = setup
+    camp, traj, poses, _ = setup
     layout = OutputLayout(tmp_path)
     lut = camp.config.labels.lookup_table("cm6")
     frames, frame_poses_ = traj.frames[:2], poses[:2]
-    with make("none") as labeler:
-        first = label_frames(
-            labeler, traj.id, frames, frame_poses_, layout, truth_lut=lut, fingerprint="a"
-        )
-        records = layout.record(traj.id, frames[0].stem).parent
-        assert records == tmp_path / traj.id / "records"
-        old = tmp_path / traj.id / "frames"
-        records.rename(old)  # the layout of the older versions
-        assert layout.legacy_record(traj.id, frames[1].stem).is_file()
-        again = label_frames(
-            labeler, traj.id, frames, frame_poses_, layout, truth_lut=lut, fingerprint="a"
-        )
+    labeler = unrefined
+    first = label_frames(
+        labeler, traj.id, frames, frame_poses_, layout, truth_lut=lut, fingerprint="a"
+    )
+    records = layout.record(traj.id, frames[0].stem).parent
+    assert records == tmp_path / traj.id / "records"
+    old = tmp_path / traj.id / "frames"
+    records.rename(old)  # the layout of the older versions
+    assert layout.legacy_record(traj.id, frames[1].stem).is_file()
+    again = label_frames(
+        labeler, traj.id, frames, frame_poses_, layout, truth_lut=lut, fingerprint="a"
+    )
     assert [o.status for o in first] == ["done", "done"]
     assert [o.status for o in again] == ["reused", "reused"]
     assert [o.confusion_refined for o in again] == [o.confusion_refined for o in first]
@@ -88,41 +92,41 @@ def test_rerun_over_an_old_out_reuses_the_records_left_in_frames(setup, tmp_path
     assert sorted(p.name for p in records.iterdir()) == sorted(f"{f.stem}.json" for f in frames)
 
 
-def test_label_frames_writes_reuses_and_isolates_failures(setup, tmp_path):
-    camp, traj, poses, make = setup
+def test_label_frames_writes_reuses_and_isolates_failures(setup, unrefined, tmp_path):
+    camp, traj, poses, _ = setup
     layout = OutputLayout(tmp_path)
     lut = camp.config.labels.lookup_table("cm6")
-    with make("none") as labeler:
-        outcomes = label_frames(
-            labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
-        )
-        assert [o.status for o in outcomes] == ["done"] * len(traj.frames)
-        first = outcomes[0]
-        assert np.asarray(first.confusion_projected).shape == (6, 7)
-        # 'none' refinement: refined labels equal the projection
-        stem = traj.frames[0].stem
-        np.testing.assert_array_equal(
-            read_label_png(layout.labels(traj.id, stem)),
-            read_label_png(layout.projected(traj.id, stem)),
-        )
-        # rerun with the same fingerprint reuses everything; a changed fingerprint redoes
-        again = label_frames(
-            labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
-        )
-        assert {o.status for o in again} == {"reused"}
-        assert again[0].confusion_projected == first.confusion_projected
-        # a frame whose record is damaged or whose outputs are gone is redone
-        layout.record(traj.id, stem).write_text("{not json")
-        layout.overlay(traj.id, traj.frames[1].stem).unlink()
-        third = label_frames(
-            labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
-        )
-        assert [o.status for o in third][:3] == ["done", "done", "reused"]
-        # a broken frame fails alone
-        traj.frames[2].path.write_bytes(b"garbage")
-        fourth = label_frames(
-            labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="b"
-        )
+    labeler = unrefined
+    outcomes = label_frames(
+        labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
+    )
+    assert [o.status for o in outcomes] == ["done"] * len(traj.frames)
+    first = outcomes[0]
+    assert np.asarray(first.confusion_projected).shape == (6, 7)
+    # 'none' refinement: refined labels equal the projection
+    stem = traj.frames[0].stem
+    np.testing.assert_array_equal(
+        read_label_png(layout.labels(traj.id, stem)),
+        read_label_png(layout.projected(traj.id, stem)),
+    )
+    # rerun with the same fingerprint reuses everything; a changed fingerprint redoes
+    again = label_frames(
+        labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
+    )
+    assert {o.status for o in again} == {"reused"}
+    assert again[0].confusion_projected == first.confusion_projected
+    # a frame whose record is damaged or whose outputs are gone is redone
+    layout.record(traj.id, stem).write_text("{not json")
+    layout.overlay(traj.id, traj.frames[1].stem).unlink()
+    third = label_frames(
+        labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="a"
+    )
+    assert [o.status for o in third][:3] == ["done", "done", "reused"]
+    # a broken frame fails alone
+    traj.frames[2].path.write_bytes(b"garbage")
+    fourth = label_frames(
+        labeler, traj.id, traj.frames, poses, layout, truth_lut=lut, fingerprint="b"
+    )
     statuses = [o.status for o in fourth]
     assert statuses.count("failed") == 1 and statuses[2] == "failed"
     assert str(traj.frames[2].path) in fourth[2].reason
@@ -226,17 +230,17 @@ def test_confidence_maps_are_written_informative_and_ignore_below_blanks_labels(
     assert high > lowacc + 0.2  # confident pixels are right far more often
 
 
-def test_the_frame_record_holds_the_pose_it_was_labelled_with(setup, tmp_path):
-    camp, traj, poses, make = setup
+def test_the_frame_record_holds_the_pose_it_was_labelled_with(setup, unrefined, tmp_path):
+    camp, traj, poses, _ = setup
     layout = OutputLayout(tmp_path)
     frames = traj.frames[:2]
-    with make("none") as labeler:
-        first = label_frames(
-            labeler, traj.id, frames, poses[:2], layout, truth_lut=None, fingerprint="p"
-        )
-        again = label_frames(
-            labeler, traj.id, frames, poses[:2], layout, truth_lut=None, fingerprint="p"
-        )
+    labeler = unrefined
+    first = label_frames(
+        labeler, traj.id, frames, poses[:2], layout, truth_lut=None, fingerprint="p"
+    )
+    again = label_frames(
+        labeler, traj.id, frames, poses[:2], layout, truth_lut=None, fingerprint="p"
+    )
     assert [o.status for o in again] == ["reused", "reused"]  # a record with a pose is reused
     for frame, pose, outcome in zip(frames, poses[:2], first, strict=True):
         record = json.loads(layout.record(traj.id, frame.stem).read_text())["pose"]
