@@ -9,7 +9,8 @@ like any campaign folder; seeing the marker it gives each frame the URL of its o
 (:func:`autoseg.thermal.read_frame`): no frame is downloaded before its turn, and a worker reads
 its frames directly from the store.
 
-Restaging is cheap: a staged file whose object kept its ETag and size is not copied again.
+Restaging is cheap: a staged file whose object kept its ETag and size is not copied again; a
+staged file whose object is gone is removed.
 """
 
 from __future__ import annotations
@@ -104,6 +105,10 @@ def stage_campaign(location: str | Location, cache: Path, store: Store | None = 
         if old.get(rel) == info and target.is_file() and target.stat().st_size == info.size:
             continue
         store.download(rel, target)
+    for staged in sorted(dest.rglob("*")) if previous is not None else []:
+        rel = staged.relative_to(dest).as_posix()
+        if staged.is_file() and rel != MARKER and rel not in listing:
+            staged.unlink()  # removed from the store since: a stale copy must not be read
     record = {
         "url": loc.url,
         "objects": {k: {"size": v.size, "etag": v.etag} for k, v in sorted(listing.items())},

@@ -73,6 +73,15 @@ def test_staging_copies_the_small_files_and_leaves_the_frames(az_env, tiny_campa
         streamed(p.relative_to(staged).as_posix()) for p in staged.rglob("*") if p.is_file()
     )
     assert manifest_hash(staged) == manifest_hash(tiny_campaign)  # same fingerprint as local
+    store = Store.at("az://stage/campaigns/tiny")
+    [traj] = camp.trajectories
+    store.write_bytes(f"trajectories/{traj.id}/gimbal.csv", b"t,qw,qx,qy,qz\n")
+    stage_campaign(store.loc, tmp_path / "cache")
+    assert (staged / "trajectories" / traj.id / "gimbal.csv").is_file()
+    store.remove(f"trajectories/{traj.id}/gimbal.csv")  # gone from the store: gone when restaged
+    assert stage_campaign(store.loc, tmp_path / "cache") == staged
+    assert not (staged / "trajectories" / traj.id / "gimbal.csv").exists()
+    assert manifest_hash(staged) == manifest_hash(tiny_campaign)
 
 
 def test_run_from_azurite_to_azurite_equals_the_local_run(
