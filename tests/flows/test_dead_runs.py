@@ -61,7 +61,8 @@ def test_a_run_killed_before_the_lock_is_marked_crashed_by_the_next_run(
                 client.update_flow_run(run.id, infrastructure_pid=pid)
             ids[name] = run.id
 
-    result = campaign_flow(str(tiny_campaign), str(out), refiner="none", batch_size=4, track=False)
+    monkeypatch.chdir(tmp_path)  # OUT given relative, as a deployment run may: recorded resolved
+    result = campaign_flow(str(tiny_campaign), "out", refiner="none", batch_size=4, track=False)
     assert result["frames"]["done"] == 4
 
     with get_client(sync_client=True) as client:
@@ -79,7 +80,8 @@ def test_a_run_killed_before_the_lock_is_marked_crashed_by_the_next_run(
     assert {
         n: s.type.value for n, s in states.items() if n not in ("killed", "tagged")
     } == dict.fromkeys(("alive", "other out", "other host", "no pid", "tagged alive"), "RUNNING")
-    # the run itself recorded its process, so the next run could close it in turn
+    # the run itself recorded its process and its OUT resolved, so the next run (from any
+    # working folder) could close it in turn
     assert [(r.state.type.value, r.infrastructure_pid) for r in this] == [
         ("COMPLETED", process_id())
     ]
