@@ -509,7 +509,9 @@ def _print_result(data: dict, out: str) -> None:  # noqa: C901 (one line per sec
 @app.command()
 @_user_errors
 def validate(  # noqa: C901 (a command whose checks each print their own line)
-    campaign: Annotated[Path, typer.Argument(help="campaign folder")],
+    campaign: Annotated[
+        str, typer.Argument(help="campaign folder or store URL (az://, s3://, gs://)")
+    ],
     refiner: Annotated[
         RefinerName | None,
         typer.Option(
@@ -525,10 +527,12 @@ def validate(  # noqa: C901 (a command whose checks each print their own line)
     from autoseg.campaign import load_campaign
     from autoseg.config import CampaignError
     from autoseg.preflight import check_local_rasters, check_refiner
+    from autoseg.settings import cache_dir
     from autoseg.site import area_of_interest, layer_grid, open_layer, read_layer
+    from autoseg.storage.campaigns import local_campaign
 
     try:
-        camp = load_campaign(campaign)
+        camp = load_campaign(local_campaign(campaign, cache_dir()))  # a store's: staged first
         coverage_warnings: list[str] = []
         rasters = check_local_rasters(
             camp, allow_partial_coverage=allow_partial_coverage, warnings=coverage_warnings

@@ -146,3 +146,16 @@ def test_expired_sas_is_one_line_exit_2(azurite, tiny_campaign, tmp_path, monkey
     assert len(lines) == 1 and lines[0].startswith("error: az://late/c: ")
     assert "HTTP 403" in lines[0] and "AZURE_STORAGE_CONNECTION_STRING" in lines[0]
     assert "Traceback" not in res.output and "sig=" not in res.output
+
+
+def test_validate_a_store_campaign(az_env, tiny_campaign, tmp_path, monkeypatch):
+    from autoseg_app.cli import app
+
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    az_env.create_container("check")
+    upload_folder(tiny_campaign, "az://check/c")
+    res = CliRunner().invoke(app, ["validate", "az://check/c"])
+    assert res.exit_code == 0, res.output
+    assert "1 trajectories" in res.output
+    missing = CliRunner().invoke(app, ["validate", "az://check/nothing-here"])
+    assert missing.exit_code == 2 and "no campaign.yaml under this prefix" in missing.output
