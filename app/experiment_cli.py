@@ -20,6 +20,8 @@ class ExperimentKind(StrEnum):
     pose_error = "pose-error"
     time_offset = "time-offset"
     refiner = "refiner"
+    resolution = "resolution"
+    elevation = "elevation"
 
 
 FACTOR_OPTIONS = ("horizontal", "altitude", "attitude")
@@ -48,7 +50,10 @@ def _sigmas(items: list[str]) -> dict[str, list[float]]:
 
 
 def experiment(
-    kind: Annotated[ExperimentKind, typer.Argument(help="pose-error | time-offset | refiner")],
+    kind: Annotated[
+        ExperimentKind,
+        typer.Argument(help="pose-error | time-offset | refiner | resolution | elevation"),
+    ],
     campaign: Annotated[Path, typer.Argument(help="campaign folder with ground truth")],
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder (OUT/KIND/table.*)")],
     sigmas: Annotated[
@@ -78,6 +83,17 @@ def experiment(
     tolerance: Annotated[
         float, typer.Option(min=0.0, help="pose-error: mIoU drop the 95 % band must exceed")
     ] = 0.05,
+    resolutions: Annotated[
+        str | None,
+        typer.Option(help="resolution kind: land cover resolutions in m (default 10,5,2,1)"),
+    ] = None,
+    landcover_crf: Annotated[
+        bool, typer.Option(help="resolution kind: also each resolution with the land cover CRF")
+    ] = True,
+    coarse_dem: Annotated[
+        str | None,
+        typer.Option(help="elevation kind: resolutions the DEM is averaged to (default 10,30)"),
+    ] = None,
     workers: Annotated[int, typer.Option(min=1, help="cells evaluated concurrently")] = 2,
     option: Annotated[
         list[str] | None, typer.Option(help="refiner option KEY=VALUE (repeatable)")
@@ -112,6 +128,9 @@ def experiment(
             class_set=class_set,
             refiner_options=options or None,
             tolerance=tolerance,
+            resolutions=_floats(resolutions, "--resolutions") if resolutions else None,
+            landcover_crf=landcover_crf,
+            coarse_dem=_floats(coarse_dem, "--coarse-dem") if coarse_dem else None,
             workers=workers,
             track=mlflow,
         )

@@ -29,6 +29,7 @@ from autoseg.experiments.grid import (
     pose_error_cells,
     refiner_cells,
     time_offset_cells,
+    variant_cells,
 )
 from autoseg.experiments.table import (
     aggregate,
@@ -37,18 +38,25 @@ from autoseg.experiments.table import (
     write_csv,
     write_markdown,
 )
+from autoseg.experiments.variants import (
+    DEFAULT_COARSE_DEM,
+    DEFAULT_RESOLUTIONS,
+    Variant,
+    elevation_variants,
+    resolution_variants,
+)
 from autoseg.outputs import write_json
 from autoseg.refine.registry import resolve_refiner
 from autoseg_flows.parameters import ClassSet, Refiner
 from autoseg_tasks import runtime, tracking
-from autoseg_tasks.experiment import evaluate_cells_task
+from autoseg_tasks.experiment import evaluate_cells_task, variant_terrain_task
 from autoseg_tasks.terrain import prepare_terrain_task
 
 if TYPE_CHECKING:
     from prefect import Flow, State
     from prefect.client.schemas.objects import FlowRun
 
-Kind = Literal["pose-error", "time-offset", "refiner"]
+Kind = Literal["pose-error", "time-offset", "refiner", "resolution", "elevation"]
 #: the refiners of the ``refiner`` kind (``sam`` is added when a checkpoint is configured)
 CPU_REFINERS = ("none", "slic", "felzenszwalb", "crf")
 
@@ -82,6 +90,9 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
     class_sets: list[str] | None = None,
     refiner_options: dict[str, Any] | None = None,
     tolerance: Annotated[float, Field(ge=0.0)] = 0.05,
+    resolutions: list[float] | None = None,
+    landcover_crf: bool = True,
+    coarse_dem: list[float] | None = None,
     workers: Annotated[int, Field(ge=1)] = 2,
     experiment: str | None = None,
     track: bool = True,
@@ -90,8 +101,10 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
 
     Args:
         kind: ``pose-error`` (Gaussian noise on horizontal position, altitude, attitude),
-            ``time-offset`` (clock offsets added to the frame times) or ``refiner`` (every
-            refiner x class set on the unperturbed poses).
+            ``time-offset`` (clock offsets added to the frame times), ``refiner`` (every
+            refiner x class set on the unperturbed poses), ``resolution`` (land cover
+            resolution, with / without the land cover CRF) or ``elevation`` (DEM / DSM /
+            coarser DEM); the last two rebuild the terrain per cell.
         campaign: the campaign folder (with ground truth).
         out: output folder; the kind's files go to ``out/<kind>/``.
         sigmas: pose-error grid per factor, e.g. ``{"horizontal": [0, 2, 8]}`` (default: 0, 1,
@@ -108,6 +121,12 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
         refiner_options: options of the refiners (e.g. ``{"checkpoint": ...}`` for sam).
         tolerance: pose-error: report the sigma at which the 95 % band lies this far (mIoU)
             below the unperturbed value.
+        resolutions: resolution kind: land cover resolutions in metres (default 10, 5, 2, 1),
+            each the mode of the finest land cover the campaign has.
+        landcover_crf: resolution kind: also run each resolution refined by the land cover CRF
+            on the campaign's imagery (skipped, with the reason in the table, without imagery).
+        coarse_dem: elevation kind: resolutions the campaign's DEM is averaged to (default 10,
+            30 m), beside the DEM itself and a generated campaign's 1 m truth DEM and DSM.
         workers: cells evaluated concurrently (threads, each with its own GL context).
         experiment: MLflow experiment name (default ``autoseg-experiments``).
         track: log a run per experiment with a nested run per cell.
@@ -131,15 +150,31 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
             sam = resolve_refiner("auto", options).name == "sam"
             refiners = [*CPU_REFINERS, *(["sam"] if sam else [])]
         cells = refiner_cells(refiners, class_sets or ["cm6", "cm5", "cm3"])
+    elif kind in ("resolution", "elevation"):
+        cells = []  # one per terrain variant, once the campaign's terrain is known
     else:
         raise ValueError(f"unknown experiment kind {kind!r}")
     chosen = resolve_refiner(refiner, options).name if kind != "refiner" else "none"
-    logger.info(
-        "%s: %d cells, refiner %s, every %d-th frame", kind, len(cells), chosen, frames_every
-    )
     if chosen == "sam":
         options.setdefault("cache_dir", str(runtime.cache_dir() / "sam-masks"))
     terrain_dir = prepare_terrain_task(campaign_dir)
+    variants: dict[str, Variant] = {}
+    skipped: list[str] = []
+    if kind in ("resolution", "elevation"):
+        _, meta = runtime.terrain(terrain_dir)
+        found, skipped = (
+            resolution_variants(camp, meta, terrain_dir,
+                                resolutions or DEFAULT_RESOLUTIONS, landcover_crf)
+            if kind == "resolution"
+            else elevation_variants(camp, meta, terrain_dir, coarse_dem or DEFAULT_COARSE_DEM)
+        )  # fmt: skip
+        variants = {v.name: v for v in found}
+        cells = variant_cells(kind, list(variants), class_set)
+        for reason in skipped:
+            logger.info("%s: %s", kind, reason)
+    logger.info(
+        "%s: %d cells, refiner %s, every %d-th frame", kind, len(cells), chosen, frames_every
+    )
     dest = Path(out).resolve() / kind
     dest.mkdir(parents=True, exist_ok=True)
 
@@ -166,12 +201,14 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
     try:
         runner: ThreadPoolTaskRunner[Any] = ThreadPoolTaskRunner(max_workers=max(1, workers))
         with runner:
+            # one terrain at a time: a CRF refinement starts its own Dask cluster
+            terrains = {name: variant_terrain_task(campaign_dir, v) for name, v in variants.items()}
             futures = [
                 runner.submit(
                     evaluate_cells_task,
                     parameters={
                         "campaign_dir": campaign_dir,
-                        "terrain_dir": terrain_dir,
+                        "terrain_dir": terrains.get(str(group[0].value), terrain_dir),
                         "cells": group,
                         "frames_every": frames_every,
                         "refiner": chosen,
@@ -183,6 +220,8 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
             ]
             for fut in futures:
                 for record in fut.result():
+                    if record["value"] in variants:
+                        record["source"] = variants[record["value"]].label
                     records.append(record)
                     if parent:
                         child = tracking.start_run(
@@ -190,7 +229,16 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
                             record["name"],
                             params={
                                 k: str(record[k])
-                                for k in ("kind", "factor", "value", "seed", "class_set", "refiner")
+                                for k in (
+                                    "kind",
+                                    "factor",
+                                    "value",
+                                    "seed",
+                                    "class_set",
+                                    "refiner",
+                                    "source",
+                                )
+                                if k in record
                             },
                             parent_run_id=parent,
                         )
@@ -216,6 +264,10 @@ def experiment_flow(  # noqa: C901 (the flow's body, read top to bottom)
         f"({records[0]['frames'] if records else 0} frames per cell); "
         + (f"refiner `{chosen}`, {class_set}." if kind != "refiner" else "unperturbed poses."),
     ]
+    if variants:
+        notes.append("Each cell's terrain was rebuilt from:")
+        notes += [f"- `{v.name}`: {v.label}" for v in variants.values()]
+        notes += [f"- {reason}" for reason in skipped]
     tolerances: dict[str, dict[str, float | None]] = {}
     if kind == "pose-error":
         notes.append(

@@ -9,6 +9,7 @@ refined by every refiner of the group.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from typing import Any
 
@@ -18,8 +19,10 @@ from prefect.cache_policies import NO_CACHE
 from autoseg.experiments.evaluate import FrameData, evaluate_cell, load_frames, subsample
 from autoseg.experiments.grid import Cell
 from autoseg.experiments.perturb import FACTORS, frames_within, offset_trajectory, perturb_poses
+from autoseg.experiments.variants import Variant, derive_raster, variant_config
 from autoseg.pipeline import FrameLabeler, LabelSettings, campaign_labeler, frame_poses
 from autoseg.refine.registry import make_refiner
+from autoseg.site import area_of_interest, prepare_terrain
 from autoseg_tasks import runtime
 
 _FRAMES: dict[tuple[str, int, tuple[float, ...]], list[FrameData]] = {}
@@ -130,3 +133,21 @@ def evaluate_cells_task(
             }
         )
     return records
+
+
+@task(name="experiment-terrain", cache_policy=NO_CACHE, retries=0)
+def variant_terrain_task(campaign_dir: str, variant: Variant) -> str:
+    """The terrain of one ``resolution`` / ``elevation`` cell; returns its folder.
+
+    The variant's raster is derived from files on disk (the 1 m truth or the campaign's cached
+    layers) under ``<cache>/experiments``; the terrain is prepared from it like any campaign's
+    (cached by its key: a rerun reads nothing again).
+    """
+    logger = get_run_logger()
+    camp = runtime.campaign(campaign_dir)
+    path = derive_raster(variant, runtime.cache_dir() / "experiments")
+    config = variant_config(camp.config, variant, path)
+    camp = dataclasses.replace(camp, config=config)
+    folder = prepare_terrain(camp, runtime.cache_dir(), site=area_of_interest(camp))
+    logger.info("%s %s: terrain %s (%s)", variant.layer, variant.name, folder.name, variant.label)
+    return str(folder)

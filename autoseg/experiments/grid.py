@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from autoseg.experiments.perturb import FACTORS
 
 #: the experiment kinds ``autoseg experiment`` runs
-KINDS = ("pose-error", "time-offset", "refiner")
+KINDS = ("pose-error", "time-offset", "refiner", "resolution", "elevation")
 
 #: the default sigma grid per pose factor (metres, metres, degrees), as in the issue
 DEFAULT_SIGMAS: dict[str, tuple[float, ...]] = {
@@ -30,6 +30,8 @@ UNITS = {
     "attitude": "deg",
     "time-offset": "s",
     "refiner": "",
+    "resolution": "",
+    "elevation": "",
 }
 
 
@@ -99,3 +101,10 @@ def refiner_cells(
 ) -> list[Cell]:
     """The refiner grid: every refiner x class set (``none`` is the projection itself)."""
     return [Cell("refiner", "refiner", r, 0, cs) for cs in class_sets for r in refiners]
+
+
+def variant_cells(kind: str, names: Sequence[str], class_set: str = "cm6") -> list[Cell]:
+    """The ``resolution`` / ``elevation`` grid: one cell per terrain variant (its name)."""
+    if kind not in ("resolution", "elevation"):
+        raise ValueError(f"variant cells are of the resolution or elevation kind, not {kind!r}")
+    return [Cell(kind, kind, str(n), 0, class_set) for n in names]
