@@ -26,9 +26,10 @@ assume 8-bit digital numbers (NAIP's native 0-255 scale); scale other imagery to
 tune a preset for it. Presets live as data in ``autoseg/crf/presets/*.yaml``.
 
 Submodules: :mod:`~autoseg.crf.dense.params` (:class:`CRFParams`, presets),
-:mod:`~autoseg.crf.dense.unary` (probabilities and the unary) and
-:mod:`~autoseg.crf.dense.inference` (pairwise features, :func:`dense_crf`); every name is
-re-exported here.
+:mod:`~autoseg.crf.dense.unary` (probabilities and the unary),
+:mod:`~autoseg.crf.dense.inference` (pairwise features, :func:`dense_crf`) and
+:mod:`~autoseg.crf.dense.multiscale` (mean field on a coarser grid, ``CRFParams.downsample``);
+the names of the first three are re-exported here.
 """
 
 from __future__ import annotations
