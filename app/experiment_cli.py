@@ -99,6 +99,10 @@ def experiment(
         list[str] | None, typer.Option(help="refiner option KEY=VALUE (repeatable)")
     ] = None,
     mlflow: Annotated[bool, typer.Option(help="log a run per cell to MLflow")] = True,
+    experiment_name: Annotated[
+        str | None,
+        typer.Option("--experiment", help="MLflow experiment (default autoseg-experiments)"),
+    ] = None,
 ) -> None:
     """Run one of the paper's experiments on a campaign; write OUT/KIND/table.csv, table.md, plot.png."""
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
@@ -132,6 +136,7 @@ def experiment(
             landcover_crf=landcover_crf,
             coarse_dem=_floats(coarse_dem, "--coarse-dem") if coarse_dem else None,
             workers=workers,
+            experiment=experiment_name,
             track=mlflow,
         )
     except (AutosegError, ValueError, FileNotFoundError) as exc:
@@ -140,4 +145,5 @@ def experiment(
     typer.echo(Path(result["table_md"]).read_text())
     typer.echo(f"table: {result['table_csv']}, plot: {result['plot']}")
     if result.get("mlflow_run_id"):
-        typer.echo(f"MLflow run {result['mlflow_run_id']} (experiment autoseg-experiments)")
+        name = experiment_name or "autoseg-experiments"
+        typer.echo(f"MLflow run {result['mlflow_run_id']} (experiment {name})")
