@@ -31,8 +31,11 @@ def block_mode(classes: np.ndarray, factor: int, nodata: int = 255) -> np.ndarra
     rows, cols = -(-a.shape[0] // factor), -(-a.shape[1] // factor)
     padded = np.full((rows * factor, cols * factor), nodata, dtype=a.dtype)
     padded[: a.shape[0], : a.shape[1]] = a
-    blocks = padded.reshape(rows, factor, cols, factor).transpose(0, 2, 1, 3)
-    blocks = blocks.reshape(rows, cols, factor * factor)
+    blocks = (
+        padded.reshape(rows, factor, cols, factor)
+        .transpose(0, 2, 1, 3)
+        .reshape(rows, cols, factor * factor)
+    )
     values = [int(v) for v in np.unique(a) if int(v) != nodata]
     out = np.full((rows, cols), nodata, dtype=a.dtype)
     best = np.zeros((rows, cols), dtype=np.int64)
