@@ -11,7 +11,8 @@ its data in a temporary folder, uploads the campaign's frames, then, in one proc
 - write: per frame, the five files a finished frame leaves (projected, labels, confidence,
   overlay PNGs and the record; here the frame's own PNG bytes x4 + a 2 kB JSON) written atomically
   to a local folder, and put as whole objects into Azurite (:meth:`autoseg.storage.Store.write_bytes`,
-  what :func:`autoseg.storage.outputs.publish_files` does per frame).
+  one after another, and as :func:`autoseg.storage.outputs.publish_files` does per frame: the four
+  images at once, then the record).
 
 Prints frames/s and MB/s of each and the load average (the machine is shared: judge noise).
 """
@@ -28,6 +29,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -77,6 +79,34 @@ def _rate(n: int, nbytes: int, seconds: float) -> str:
     return f"{n / seconds:7.1f} frames/s  {nbytes / seconds / 1e6:7.1f} MB/s  ({n} frames, {seconds:.2f} s)"
 
 
+KINDS = ("projected", "labels", "confidence", "overlays")
+
+
+def _time_writes(
+    out_local: Path, out_az: Any, payloads: list[tuple[str, bytes]], record: bytes
+) -> tuple[float, float, float]:
+    """Seconds to write every frame's five files: to disk, to Azurite one by one, 4 at once."""
+    from autoseg.outputs import write_bytes
+
+    t = time.perf_counter()
+    for stem, data in payloads:
+        for kind in KINDS:
+            write_bytes(out_local / "t" / kind / f"{stem}.png", data)
+        write_bytes(out_local / "t" / "records" / f"{stem}.json", record)
+    local = time.perf_counter() - t
+    t = time.perf_counter()
+    for stem, data in payloads:
+        for kind in KINDS:
+            out_az.write_bytes(f"t/{kind}/{stem}.png", data)
+        out_az.write_bytes(f"t/records/{stem}.json", record)
+    one_by_one = time.perf_counter() - t
+    t = time.perf_counter()
+    for stem, data in payloads:  # what publish_files does: 4 puts at once, then the record
+        out_az.write_many({f"u/{kind}/{stem}.png": data for kind in KINDS})
+        out_az.write_bytes(f"u/records/{stem}.json", record)
+    return local, one_by_one, time.perf_counter() - t
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--campaign", type=Path, help="a campaign folder (default: generate `small`)")
@@ -93,7 +123,6 @@ def main() -> None:
 
         from autoseg import thermal
         from autoseg.campaign import load_campaign
-        from autoseg.outputs import write_bytes
         from autoseg.storage import Store
 
         campaign = args.campaign
@@ -123,26 +152,19 @@ def main() -> None:
 
         payloads = [(f.stem, f.path.read_bytes()) for f in frames]
         written = sum(4 * len(b) + len(record) for _, b in payloads)
-        out_local, out_az = tmp / "out", Store.at("az://bench/out")
-        t = time.perf_counter()
-        for stem, data in payloads:
-            for kind in ("projected", "labels", "confidence", "overlays"):
-                write_bytes(out_local / "t" / kind / f"{stem}.png", data)
-            write_bytes(out_local / "t" / "records" / f"{stem}.json", record)
-        local_write = time.perf_counter() - t
-        t = time.perf_counter()
-        for stem, data in payloads:
-            for kind in ("projected", "labels", "confidence", "overlays"):
-                out_az.write_bytes(f"t/{kind}/{stem}.png", data)
-            out_az.write_bytes(f"t/records/{stem}.json", record)
-        az_write = time.perf_counter() - t
+        local_write, az_write, az_write_many = _time_writes(
+            tmp / "out", Store.at("az://bench/out"), payloads, record
+        )
 
         n = len(frames)
         print(f"campaign {campaign}: {n} frames, {sizes / n / 1e3:.0f} kB per frame file")
         print(f"read   local disk {_rate(n, sizes, local_read)}")
         print(f"read   Azurite    {_rate(n, sizes, az_read)}")
         print(f"write  local disk {_rate(n, written, local_write)}  (5 files per frame)")
-        print(f"write  Azurite    {_rate(n, written, az_write)}  (5 objects per frame)")
+        print(f"write  Azurite    {_rate(n, written, az_write)}  (5 puts one after another)")
+        print(
+            f"write  Azurite    {_rate(n, written, az_write_many)}  (4 puts at once, then the record)"
+        )
         print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     finally:
         os.killpg(proc.pid, signal.SIGTERM)

@@ -106,7 +106,7 @@ def _published(out_dir: Path, files: list[Path]) -> None:
 
 
 def publish_files(out_dir: Path, files: list[Path]) -> int:
-    """Put ``files`` (under ``out_dir``, those that exist) into its store, in order.
+    """Put ``files`` (under ``out_dir``, those that exist) into its store, the last one last.
 
     Nothing happens for a plain local output. Returns the number of objects put.
     """
@@ -115,11 +115,11 @@ def publish_files(out_dir: Path, files: list[Path]) -> int:
     if target is None:
         return 0
     store = Store(target)
-    done = []
-    for f in files:
-        if f.is_file():
-            store.upload(f.relative_to(out_dir).as_posix(), f)
-            done.append(f)
+    done = [f for f in files if f.is_file()]
+    rels = [f.relative_to(out_dir).as_posix() for f in done]
+    if done:  # all but the last concurrently, then the last (a frame's record) once they are in
+        store.write_many({r: f.read_bytes() for r, f in zip(rels[:-1], done[:-1], strict=True)})
+        store.write_bytes(rels[-1], done[-1].read_bytes())
     _published(out_dir, done)
     return len(done)
 

@@ -210,6 +210,20 @@ class Store:
             return
         self.call("writing", lambda: self.fs.pipe_file(self._path(rel), data), rel)
 
+    def write_many(self, items: Mapping[str, bytes]) -> None:
+        """Put several objects, concurrently on an object store (each one whole-object put).
+
+        Their order of appearance is not defined: put what must come last on its own afterwards.
+        """
+        if not items:
+            return
+        if self.loc.is_local or len(items) == 1:
+            for rel, data in items.items():
+                self.write_bytes(rel, data)
+            return
+        paths = {self._path(rel): data for rel, data in items.items()}
+        self.call("writing", lambda: self.fs.pipe(paths), next(iter(items)))
+
     def upload(self, rel: str, local: Path) -> None:
         """Put the local file ``local`` as object ``rel`` (one whole-object put)."""
         self.write_bytes(rel, Path(local).read_bytes())
