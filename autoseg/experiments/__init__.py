@@ -3,7 +3,11 @@
 - :mod:`~autoseg.experiments.perturb`: Gaussian noise on a campaign's frame poses (horizontal
   position, altitude, attitude), seeded, applied in memory (no file is touched), and clock offsets;
 - :mod:`~autoseg.experiments.grid`: the cells of each experiment kind (``pose-error``,
-  ``time-offset``, ``refiner``);
+  ``time-offset``, ``refiner``, ``resolution``, ``elevation``);
+- :mod:`~autoseg.experiments.coarsen`: land cover by mode (majority) and elevation by mean onto a
+  coarser grid aligned with the terrain preparer's;
+- :mod:`~autoseg.experiments.variants`: the terrain variants of ``resolution`` / ``elevation``
+  (what a campaign can give, and why the rest is skipped), their rasters and campaign configs;
 - :mod:`~autoseg.experiments.evaluate`: frames loaded once (thermal, truth), projections cached
   where a factor leaves them unchanged, confusion matrices per cell;
 - :mod:`~autoseg.experiments.table`: mean and 95 % t-interval over seeds, the tolerance rule,
@@ -21,6 +25,7 @@ from autoseg.experiments.grid import (
     pose_error_cells,
     refiner_cells,
     time_offset_cells,
+    variant_cells,
 )
 from autoseg.experiments.perturb import (
     FACTORS,
@@ -37,6 +42,7 @@ from autoseg.experiments.table import (
     write_csv,
     write_markdown,
 )
+from autoseg.experiments.variants import Variant, elevation_variants, resolution_variants
 
 __all__ = [
     "DEFAULT_SIGMAS",
@@ -46,7 +52,9 @@ __all__ = [
     "CellScore",
     "FrameData",
     "Row",
+    "Variant",
     "aggregate",
+    "elevation_variants",
     "evaluate_cell",
     "load_frames",
     "frames_within",
@@ -55,9 +63,11 @@ __all__ = [
     "plot_table",
     "pose_error_cells",
     "refiner_cells",
+    "resolution_variants",
     "t_interval",
     "time_offset_cells",
     "tolerance_sigma",
+    "variant_cells",
     "write_csv",
     "write_markdown",
 ]
