@@ -39,7 +39,8 @@ deployments:
   - name: experiment
     entrypoint: autoseg_flows.experiment.experiment_flow
     description: >-
-      Run one of the paper's experiments (pose-error, time-offset, refiner) on a campaign with
+      Run one of the paper's experiments (pose-error, time-offset, refiner, resolution,
+      elevation) on a campaign with
       ground truth: a fan-out over the grid's cells, a nested MLflow run per cell, and
       `out/<kind>/table.csv`, `table.md`, `plot.png` (docs/experiments.md).
     version: "0.1.0"
