@@ -205,7 +205,10 @@ def plot_table(
 
     units = units or {}
     factors = list(dict.fromkeys(r.factor for r in rows))
-    fig, axes = plt.subplots(1, len(factors), figsize=(4.2 * len(factors), 3.4), squeeze=False)
+    wide = max(len({r.value for r in rows if r.factor == f}) for f in factors) > 5
+    fig, axes = plt.subplots(
+        1, len(factors), figsize=((6.4 if wide else 4.2) * len(factors), 3.6), squeeze=False
+    )
     for ax, factor in zip(axes[0], factors, strict=True):
         mine = [r for r in rows if r.factor == factor]
         numeric = all(not isinstance(r.value, str) for r in mine)
@@ -219,21 +222,22 @@ def plot_table(
             ax.set_xlabel(f"{factor} ({units.get(factor, '')})")
         else:
             names = list(dict.fromkeys(str(r.value) for r in mine))
-            sets = list(dict.fromkeys(r.class_set for r in mine))
-            width = 0.8 / max(1, len(sets))
-            for j, cs in enumerate(sets):
-                by = {
-                    str(r.value): r.mean
-                    for r in mine
-                    if r.class_set == cs and r.score != "projected"
-                }
+            scores = list(dict.fromkeys(r.score for r in mine))
+            width = 0.8 / max(1, len(series))
+            for j, (cs, score) in enumerate(series):  # one bar per class set (and score)
+                by = {str(r.value): r.mean for r in mine if (r.class_set, r.score) == (cs, score)}
                 ax.bar(
                     np.arange(len(names)) + j * width,
                     [by.get(n, math.nan) for n in names],
                     width,
-                    label=cs,
+                    label=cs if len(scores) == 1 else f"{score} {cs}",
                 )
-            ax.set_xticks(np.arange(len(names)) + width * (len(sets) - 1) / 2, names)
+            ax.set_xticks(
+                np.arange(len(names)) + width * (len(series) - 1) / 2,
+                names,
+                rotation=45 if len(names) > 4 else 0,
+                ha="right" if len(names) > 4 else "center",
+            )
         ax.set_ylabel("mIoU")
         ax.set_title(factor)
         ax.grid(alpha=0.3)

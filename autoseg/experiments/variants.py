@@ -15,6 +15,8 @@ cached them (``landcover.tif`` / ``elevation.tif`` of its terrain folder, on UTM
 from __future__ import annotations
 
 import hashlib
+import os
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -177,7 +179,7 @@ def derive_raster(variant: Variant, dest_dir: str | Path) -> Path | None:
         mean, t = average_to(values, transform, str(crs), variant.resolution_m)
         arr, fill = np.where(np.isfinite(mean), mean, -9999.0).astype(np.float32), -9999.0
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(f".{hashlib.sha256(str(id(arr)).encode()).hexdigest()[:6]}.tmp.tif")
+    tmp = out.with_suffix(f".{os.getpid()}-{threading.get_ident()}.tmp.tif")  # then renamed
     write_geotiff(tmp, arr, crs=crs, transform=t, nodata=fill)
     tmp.replace(out)
     return out
