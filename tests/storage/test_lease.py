@@ -1,0 +1,82 @@
+"""StoreLease against Azurite and moto's S3 server: one writer per output prefix."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+
+import pytest
+
+from autoseg.storage import Store
+from autoseg.storage.lease import LEASE_NAME, OutputLeasedError, StoreLease, output_lease
+
+pytestmark = pytest.mark.services
+
+
+@pytest.fixture(params=["az", "s3"])
+def prefix(request, az_env, s3_env):
+    """An empty output prefix on Azurite or on moto's S3."""
+    name = f"lease-{request.node.name.split('[')[0].replace('_', '-')[-40:]}".lower()
+    if request.param == "az":
+        az_env.create_container(name)
+    else:
+        s3_env.create_bucket(name)
+    return f"{request.param}://{name}/labels/site"
+
+
+def test_second_run_refuses_naming_the_first(prefix):
+    first = StoreLease(Store.at(prefix), purpose="run one", flow_run_id="fr-1", heartbeat_s=0)
+    with first:
+        second = StoreLease(Store.at(prefix), flow_run_id="fr-2", heartbeat_s=0)
+        with pytest.raises(OutputLeasedError) as err:
+            second.acquire()
+        text = str(err.value)
+        assert "\n" not in text and "fr-1" in text and f"pid {first.record['pid']}" in text
+        assert json.loads(Store.at(prefix).read_bytes(LEASE_NAME))["token"] == first.record["token"]
+    assert not Store.at(prefix).exists(LEASE_NAME)  # gone after the run
+    with StoreLease(Store.at(prefix), flow_run_id="fr-2", heartbeat_s=0):  # now free
+        pass
+
+
+def test_lease_removed_on_failure(prefix):
+    with pytest.raises(RuntimeError), output_lease(prefix, flow_run_id="boom"):
+        assert Store.at(prefix).exists(LEASE_NAME)
+        raise RuntimeError("the run failed")
+    assert not Store.at(prefix).exists(LEASE_NAME)
+
+
+def test_stale_lease_is_taken_over_with_a_warning(prefix, caplog):
+    past = time.time() - 1000
+    dead = StoreLease(Store.at(prefix), flow_run_id="old", heartbeat_s=0, clock=lambda: past)
+    dead.acquire()  # never released: a run killed on another machine
+    fresh = StoreLease(Store.at(prefix), flow_run_id="new", heartbeat_s=0, stale_after_s=300)
+    with caplog.at_level(logging.WARNING, "autoseg.storage.lease"), fresh:
+        assert fresh.took_over is not None and fresh.took_over["flow_run_id"] == "old"
+        assert "took over the stale lease" in caplog.text and "no heartbeat for 1" in caplog.text
+        held = json.loads(Store.at(prefix).read_bytes(LEASE_NAME))
+        assert held["token"] == fresh.record["token"]
+        assert not dead.heartbeat() and dead.lost  # the old holder finds out at its next beat
+    assert not Store.at(prefix).exists(LEASE_NAME)
+
+
+def test_live_lease_is_not_stale_and_heartbeats(prefix):
+    with StoreLease(Store.at(prefix), heartbeat_s=0.3) as lease:
+        first = json.loads(Store.at(prefix).read_bytes(LEASE_NAME))["heartbeat"]
+        time.sleep(1.2)
+        later = json.loads(Store.at(prefix).read_bytes(LEASE_NAME))["heartbeat"]
+        assert later > first and not lease.lost
+        other = StoreLease(Store.at(prefix), heartbeat_s=0, stale_after_s=0.5)
+        with pytest.raises(OutputLeasedError):  # its heartbeat is fresh
+            other.acquire()
+
+
+def test_dead_holder_on_this_host_is_stale(prefix):
+    lease = StoreLease(Store.at(prefix), heartbeat_s=0)
+    assert lease.stale({"heartbeat": time.time(), "host": lease.record["host"], "pid": 2**22 + 7})
+    assert lease.stale({"heartbeat": time.time(), "host": "elsewhere", "pid": 2**22 + 7}) is None
+
+
+def test_local_output_takes_no_lease(tmp_path):
+    with output_lease(str(tmp_path / "out")) as lease:
+        assert lease is None
