@@ -25,6 +25,7 @@ from autoseg.synth import PRESETS
 from autoseg_app.calibrate_cli import calibrate as calibrate_command
 from autoseg_app.experiment_cli import experiment as experiment_command
 from autoseg_app.import_cli import app as import_app
+from autoseg_app.runs_cli import app as runs_app
 from autoseg_app.train_cli import predict as predict_command
 from autoseg_app.train_cli import train as train_command
 
@@ -758,6 +759,7 @@ def import_annotations(
 
 
 app.add_typer(import_app, name="import")  # autoseg import <kind> ... (app/import_cli.py)
+app.add_typer(runs_app, name="runs")  # autoseg runs close-dead (app/runs_cli.py)
 app.command("calibrate")(calibrate_command)  # autoseg calibrate (app/calibrate_cli.py)
 app.command("train")(train_command)  # autoseg train (app/train_cli.py)
 app.command("predict")(predict_command)  # autoseg predict (app/train_cli.py)

@@ -12,7 +12,10 @@ Started in this order, each waited for before the next:
    mIoU, read from the MLflow server);
 4. the deployments of ``deployments/prefect.yaml`` (``python -m autoseg_deployments.deploy``: the
    process work pool, the campaign deployment, the scheduled inbox deployment);
-5. a process worker for the pool (flow runs log to the MLflow server and link the dashboard).
+5. a process worker for the pool (flow runs log to the MLflow server and link the dashboard);
+6. the dead-run sweep (``python -m autoseg_flows.dead_runs``, process ``dead-runs``): at start,
+   then every ``dead_runs_every_s``, campaign runs whose process on this host is gone are
+   closed (Prefect CRASHED, MLflow FAILED), whatever their ``OUT``.
 
 Every child runs in its own process group, with its output in ``HOME/logs/<name>.log``; stopping
 (Ctrl-C, SIGTERM, or leaving the :class:`Stack` context) sends SIGINT to the worker's group
@@ -57,6 +60,8 @@ class StackConfig:
         inbox_cron: the inbox deployment's schedule, a safety scan (daily by default); scans
             otherwise come from the ``inbox-watch`` process, only when the inbox changed.
         inbox_every_s: how often ``inbox-watch`` checks the inbox (0: no watcher).
+        dead_runs_every_s: how often ``dead-runs`` closes killed runs (0: no sweep; default
+            ``AUTOSEG_DEAD_RUNS_EVERY_S``, 60).
         worker: start a worker.
         deploy: apply the deployments.
         dashboard: start the review dashboard.
@@ -74,6 +79,7 @@ class StackConfig:
     outputs: Path | None = None
     inbox_cron: str = settings.DEFAULT_INBOX_CRON
     inbox_every_s: float = 120.0
+    dead_runs_every_s: float = field(default_factory=settings.dead_runs_every_s)
     worker: bool = True
     deploy: bool = True
     dashboard: bool = True
@@ -353,9 +359,7 @@ class Stack:
                     raise StackError(
                         f"deploying failed ({done.returncode}):\n{done.stderr[-3000:]}"
                     )
-            if c.deploy and c.inbox_every_s > 0:  # scans only when the inbox changed
-                watch = ["-m", "autoseg_flows.inbox", env["AUTOSEG_INBOX"], str(c.inbox_every_s)]
-                self._spawn("inbox-watch", [sys.executable, *watch], env)
+            self._spawn_watchers(env)
             if c.worker:
                 self._spawn(
                     "worker",
@@ -376,6 +380,16 @@ class Stack:
             self.stop()
             raise
         return self
+
+    def _spawn_watchers(self, env: dict[str, str]) -> None:
+        """The inbox watcher and the dead-run sweep (each off at an interval of 0)."""
+        c = self.config
+        if c.deploy and c.inbox_every_s > 0:  # scans only when the inbox changed
+            watch = ["-m", "autoseg_flows.inbox", env["AUTOSEG_INBOX"], str(c.inbox_every_s)]
+            self._spawn("inbox-watch", [sys.executable, *watch], env)
+        if c.dead_runs_every_s > 0:  # sweeps at once, then every dead_runs_every_s
+            sweep = ["-m", "autoseg_flows.dead_runs", str(c.dead_runs_every_s)]
+            self._spawn("dead-runs", [sys.executable, *sweep], env)
 
     def stop(self, timeout_s: float = 20.0) -> None:
         """Stop every child (worker first) and wait for it; nothing is left running."""
@@ -467,6 +481,11 @@ def serve(config: StackConfig, echo=print) -> None:  # noqa: ANN001 (a print-lik
         every = f"checked every {config.inbox_every_s:g} s, scanned when changed"
         echo(f"{'inbox:':<13} {env['AUTOSEG_INBOX']}  ({every}; '{config.inbox_cron}' UTC)")
         echo(f"{'outputs:':<13} {env['AUTOSEG_OUTPUTS']}")
+        if config.dead_runs_every_s > 0:
+            echo(
+                f"{'dead runs:':<13} closed at start and every {config.dead_runs_every_s:g} s"
+                f" (this host's runs only; {stack.logs / 'dead-runs.log'})"
+            )
         echo("Press Ctrl-C to stop.")
         while not stop.wait(1.0):
             dead = {n: rc for n, rc in stack.alive().items() if rc is not None}

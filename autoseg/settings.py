@@ -19,6 +19,7 @@ variable                  what                                        default
 ``AUTOSEG_DASHBOARD_URL``   review dashboard, for links                none
 ``AUTOSEG_PREFECT_UI_URL``  Prefect UI, for the dashboard's links      none
 ``AUTOSEG_DEBUG``         CLI: show tracebacks                         off
+``AUTOSEG_DEAD_RUNS_EVERY_S``  ``autoseg serve``'s dead-run sweep (s; 0: off)  ``60``
 ========================  ==========================================  =========================
 """
 
@@ -43,6 +44,9 @@ SAM_CHECKPOINT_ENV = "AUTOSEG_SAM_CHECKPOINT"
 DASHBOARD_URL_ENV = "AUTOSEG_DASHBOARD_URL"
 PREFECT_UI_URL_ENV = "AUTOSEG_PREFECT_UI_URL"
 DEBUG_ENV = "AUTOSEG_DEBUG"
+DEAD_RUNS_EVERY_ENV = "AUTOSEG_DEAD_RUNS_EVERY_S"
+DEFAULT_DEAD_RUNS_EVERY_S = 60.0
+"""How often ``autoseg serve`` closes the runs of killed processes (``autoseg runs close-dead``)."""
 
 
 def _env(environ: Mapping[str, str] | None) -> Mapping[str, str]:
@@ -82,3 +86,17 @@ def deployment_values(environ: Mapping[str, str] | None = None) -> dict[str, str
 def debug(environ: Mapping[str, str] | None = None) -> bool:
     """``$AUTOSEG_DEBUG`` set to anything but empty or ``0``."""
     return _env(environ).get(DEBUG_ENV, "") not in ("", "0")
+
+
+def dead_runs_every_s(environ: Mapping[str, str] | None = None) -> float:
+    """``$AUTOSEG_DEAD_RUNS_EVERY_S`` (default 60; 0: no sweep), seconds."""
+    value = _env(environ).get(DEAD_RUNS_EVERY_ENV, "")
+    try:
+        every = float(value) if value else DEFAULT_DEAD_RUNS_EVERY_S
+    except ValueError:
+        raise ValueError(
+            f"{DEAD_RUNS_EVERY_ENV}={value!r}: give seconds, e.g. 60 (0: off)"
+        ) from None
+    if every < 0 or every != every:
+        raise ValueError(f"{DEAD_RUNS_EVERY_ENV}={value!r}: give seconds >= 0 (0: off)")
+    return every

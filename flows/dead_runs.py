@@ -17,17 +17,31 @@ A run that takes ``OUT``'s lock marks CRASHED every unfinished run of the same f
 ``OUT`` (compared as resolved absolute paths) whose process is gone from this host (with its
 subflows). A live process, another host's, or a PID a new process reused is never touched
 (the worst case is a run left RUNNING, as before).
+
+A run whose ``OUT`` is never used again is closed by the sweep, :func:`close_dead_runs`:
+every unfinished campaign run, whatever its ``OUT``, whose recorded process is on this host
+and gone is marked CRASHED (with its subflows) and the RUNNING MLflow runs those flow runs
+started (tag ``autoseg.prefect_flow_run_id``, and their nested runs) FAILED, as the rerun's
+close does. ``autoseg serve`` runs it at start and every ``AUTOSEG_DEAD_RUNS_EVERY_S`` seconds
+(process ``dead-runs``, ``python -m autoseg_flows.dead_runs EVERY_S``);
+``autoseg runs close-dead`` runs it once. Runs of other hosts are never touched.
 """
 
 from __future__ import annotations
 
 import os
 import socket
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 #: the tag naming the process of a flow run :func:`run_in_this_process` created
 PROCESS_TAG = "autoseg.process:"
+#: the campaign flow's name (:func:`autoseg_flows.campaign.campaign_flow`)
+CAMPAIGN_FLOW = "label-campaign"
+#: the MLflow tag naming the Prefect flow run that started a run (``autoseg_tasks.tracking``)
+FLOW_RUN_TAG = "autoseg.prefect_flow_run_id"
 
 
 def process_id() -> str:
@@ -157,3 +171,174 @@ def close_runs_killed_before_the_lock(
     except Exception as exc:  # another Prefect API: say so, go on
         logger.warning("could not look for killed flow runs on %s: %s", out_dir, exc)
     return marked
+
+
+@dataclass
+class ClosedRun:
+    """A flow run the sweep closed: its process, ``OUT``, subflows and MLflow runs ended."""
+
+    flow_run_id: str
+    name: str
+    pid: int
+    out: str | None
+    subflows: list[str] = field(default_factory=list)
+    mlflow_runs: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Sweep:
+    """What one :func:`close_dead_runs` found among the unfinished campaign runs."""
+
+    closed: list[ClosedRun] = field(default_factory=list)
+    alive: int = 0
+    """Runs whose process on this host still runs (left alone)."""
+    other_hosts: int = 0
+    """Runs of another host (never touched: its processes cannot be seen from here)."""
+    unnamed: int = 0
+    """Runs naming no process (an older version's, or a worker's not yet started)."""
+
+
+def _classify(run: Any, host: str) -> str | int:
+    """``"alive"``, ``"other_hosts"``, ``"unnamed"``, or the PID of a gone process of ``host``."""
+    proc = _process(run)
+    if not proc or not proc.rpartition(":")[2].isdigit():
+        return "unnamed"
+    if proc.rpartition(":")[0] != host:
+        return "other_hosts"
+    pid = _gone(proc)
+    return "alive" if pid is None else pid
+
+
+def _end_mlflow_runs(flow_run_ids: list[str], tracking_client: Any) -> list[str]:
+    """End FAILED the RUNNING MLflow runs these flow runs started, nested runs first."""
+    experiments = [e.experiment_id for e in tracking_client.search_experiments()]
+    if not experiments:
+        return []
+    quoted = ", ".join(f"'{i}'" for i in flow_run_ids)
+    roots = tracking_client.search_runs(
+        experiments,
+        filter_string=f"tags.`{FLOW_RUN_TAG}` IN ({quoted}) and attributes.status = 'RUNNING'",
+    )
+    ended: list[str] = []
+    for root in roots:
+        children = tracking_client.search_runs(
+            [root.info.experiment_id],
+            filter_string=f"tags.mlflow.parentRunId = '{root.info.run_id}' and "
+            "attributes.status = 'RUNNING'",
+        )
+        for run in [*children, root]:
+            if run.info.run_id not in ended:
+                tracking_client.set_terminated(run.info.run_id, "FAILED")
+                ended.append(run.info.run_id)
+    return ended
+
+
+def close_dead_runs(
+    logger: Any, tracking_client: Any = None, flow_name: str = CAMPAIGN_FLOW
+) -> Sweep:
+    """Close every unfinished ``flow_name`` run whose process is on this host and gone.
+
+    Whatever its ``OUT``: the flow run and its unfinished subflows are marked CRASHED, the
+    RUNNING MLflow runs they started FAILED (``tracking_client``: an ``MlflowClient``, default
+    ``autoseg_tasks.tracking.client()``; an MLflow error is logged and the Prefect close kept).
+    Runs of a live process, of another host, or naming no process are counted, not touched.
+    Prefect errors propagate (the caller says the sweep failed and tries again later).
+    """
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import (
+        FlowFilter,
+        FlowFilterName,
+        FlowRunFilter,
+        FlowRunFilterParentFlowRunId,
+        FlowRunFilterState,
+        FlowRunFilterStateType,
+    )
+    from prefect.client.schemas.objects import StateType
+    from prefect.states import Crashed
+
+    unfinished = FlowRunFilterState(
+        type=FlowRunFilterStateType(any_=[StateType.RUNNING, StateType.PENDING])
+    )
+    sweep, host = Sweep(), socket.gethostname()
+    with get_client(sync_client=True) as client:
+        runs = client.read_flow_runs(
+            flow_filter=FlowFilter(name=FlowFilterName(any_=[flow_name])),
+            flow_run_filter=FlowRunFilter(state=unfinished),
+            limit=200,
+        )
+        for run in runs:
+            found = _classify(run, host)
+            if isinstance(found, str):
+                setattr(sweep, found, getattr(sweep, found) + 1)
+                continue
+            subflows = client.read_flow_runs(
+                flow_run_filter=FlowRunFilter(
+                    parent_flow_run_id=FlowRunFilterParentFlowRunId(any_=[run.id]),
+                    state=unfinished,
+                )
+            )
+            why = f"killed (pid {found}); closed by the dead-run sweep"
+            for dead in [run, *subflows]:
+                client.set_flow_run_state(dead.id, Crashed(message=why), force=True)
+                logger.warning("marked Prefect flow run %s (%s) crashed", dead.id, dead.name)
+            out = run.parameters.get("out")
+            closed = ClosedRun(str(run.id), run.name, found, str(out) if out else None)
+            closed.subflows = [str(s.id) for s in subflows]
+            sweep.closed.append(closed)
+    for closed in sweep.closed:
+        try:
+            if tracking_client is None:
+                from autoseg_tasks import tracking
+
+                tracking_client = tracking.client()
+            ids = [closed.flow_run_id, *closed.subflows]
+            closed.mlflow_runs = _end_mlflow_runs(ids, tracking_client)
+            for run_id in closed.mlflow_runs:
+                logger.warning("marked MLflow run %s of dead pid %s failed", run_id, closed.pid)
+        except Exception as exc:  # another tracking server, a deleted experiment: say so, go on
+            logger.warning("could not close the MLflow runs of %s: %s", closed.flow_run_id, exc)
+    return sweep
+
+
+def describe(sweep: Sweep) -> list[str]:
+    """The lines ``autoseg runs close-dead`` and the ``dead-runs`` log print for a sweep."""
+    lines = [
+        f"closed flow run {c.flow_run_id} ({c.name}, pid {c.pid} gone, out {c.out}): "
+        f"{len(c.subflows)} subflow(s) crashed, MLflow run(s) failed: "
+        + (", ".join(c.mlflow_runs) or "none")
+        for c in sweep.closed
+    ]
+    lines.append(
+        f"{len(sweep.closed)} dead run(s) of {socket.gethostname()} closed; left alone: "
+        f"{sweep.alive} alive, {sweep.unnamed} naming no process, {sweep.other_hosts} of other "
+        "hosts (never touched from here)"
+    )
+    return lines
+
+
+def sweep_every(every_s: float) -> None:
+    """Sweep now, then every ``every_s`` seconds; a sweep that fails is printed and retried.
+
+    What ``autoseg serve`` runs (process ``dead-runs``, log ``HOME/logs/dead-runs.log``).
+    """
+    import logging
+
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(message)s")
+    logger = logging.getLogger("autoseg.dead_runs")
+    while True:
+        try:
+            sweep = close_dead_runs(logger)
+        except Exception as exc:  # noqa: BLE001 (a sweeper keeps sweeping; the log says why)
+            print(f"dead-run sweep failed: {type(exc).__name__}: {exc}", flush=True)
+        else:
+            if sweep.closed:
+                print("\n".join(describe(sweep)), flush=True)
+        time.sleep(every_s)
+
+
+if __name__ == "__main__":  # python -m autoseg_flows.dead_runs [EVERY_S]
+    import sys
+
+    from autoseg import settings
+
+    sweep_every(float(sys.argv[1]) if len(sys.argv) > 1 else settings.dead_runs_every_s())
