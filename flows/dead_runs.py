@@ -214,11 +214,15 @@ def _end_mlflow_runs(flow_run_ids: list[str], tracking_client: Any) -> list[str]
     experiments = [e.experiment_id for e in tracking_client.search_experiments()]
     if not experiments:
         return []
-    quoted = ", ".join(f"'{i}'" for i in flow_run_ids)
-    roots = tracking_client.search_runs(
-        experiments,
-        filter_string=f"tags.`{FLOW_RUN_TAG}` IN ({quoted}) and attributes.status = 'RUNNING'",
-    )
+    roots = [  # MLflow's filters take no IN for tags: one search per flow run
+        run
+        for flow_run_id in flow_run_ids
+        for run in tracking_client.search_runs(
+            experiments,
+            filter_string=f"tags.`{FLOW_RUN_TAG}` = '{flow_run_id}' and "
+            "attributes.status = 'RUNNING'",
+        )
+    ]
     ended: list[str] = []
     for root in roots:
         children = tracking_client.search_runs(

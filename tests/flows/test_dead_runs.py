@@ -120,3 +120,97 @@ def test_run_in_this_process_names_the_process_before_the_flow_starts(harness, t
             flow_filter=FlowFilter(name=FlowFilterName(any_=["dead-runs-probe"]))
         )
     assert sorted(r.state.type.value for r in runs) == ["COMPLETED", "FAILED"]  # one run each
+
+
+def _plant(client, flow, out, process, trajectory_flow=None):
+    """A RUNNING campaign flow run on ``out`` naming ``process`` (``host:pid`` or None), with
+    a RUNNING trajectory subflow when ``trajectory_flow`` is given; returns (run id, sub id)."""
+    from prefect import task
+    from prefect.states import Running
+
+    from autoseg_flows.dead_runs import PROCESS_TAG
+
+    tags = [PROCESS_TAG + process] if process else []
+    run = client.create_flow_run(
+        flow, parameters={"campaign": "c", "out": str(out)}, state=Running(), tags=tags
+    )
+    if trajectory_flow is None:
+        return str(run.id), None
+
+    @task(name="trajectory-call")
+    def call() -> None:
+        pass
+
+    task_run = client.create_task_run(call, flow_run_id=run.id, dynamic_key="0")
+    sub = client.create_flow_run(
+        trajectory_flow, parameters={}, state=Running(), parent_task_run_id=task_run.id
+    )
+    return str(run.id), str(sub.id)
+
+
+def test_the_sweep_closes_dead_runs_whatever_their_out_and_only_those(harness, tmp_path):
+    """A dead run on an OUT nobody reruns is closed (flow run, subflow, MLflow parent and nested
+    run); a live run, another host's, one naming no process and a finished one are not."""
+    import logging
+
+    from mlflow.tracking import MlflowClient
+    from prefect import flow
+    from prefect.client.orchestration import get_client
+    from prefect.states import Completed
+
+    from autoseg_flows.dead_runs import FLOW_RUN_TAG, close_dead_runs, describe
+
+    @flow(name="label-campaign")
+    def campaign() -> None:
+        pass
+
+    @flow(name="label-trajectory")
+    def trajectory() -> None:
+        pass
+
+    host, dead = socket.gethostname(), _dead_pid()
+    tracking = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    exp = tracking.create_experiment("sweep", artifact_location=str(tmp_path / "art"))
+    with get_client(sync_client=True) as client:
+        killed, sub = _plant(
+            client, campaign, tmp_path / "never-again", f"{host}:{dead}", trajectory
+        )
+        alive, _ = _plant(client, campaign, tmp_path / "a", f"{host}:{os.getpid()}")
+        foreign, _ = _plant(client, campaign, tmp_path / "b", f"elsewhere.invalid:{dead}")
+        unnamed, _ = _plant(client, campaign, tmp_path / "c", None)
+        done, _ = _plant(client, campaign, tmp_path / "d", f"{host}:{dead}")
+        client.set_flow_run_state(done, Completed(), force=True)
+        mlflow = {}
+        for name, flow_run in (("killed", killed), ("alive", alive), ("foreign", foreign)):
+            parent = tracking.create_run(exp, tags={FLOW_RUN_TAG: flow_run}).info.run_id
+            tags = {"mlflow.parentRunId": parent, FLOW_RUN_TAG: sub if name == "killed" else ""}
+            mlflow[name] = (parent, tracking.create_run(exp, tags=tags).info.run_id)
+
+        sweep = close_dead_runs(logging.getLogger("test"), tracking_client=tracking)
+        again = close_dead_runs(logging.getLogger("test"), tracking_client=tracking)
+        states = {
+            name: client.read_flow_run(i).state
+            for name, i in [
+                ("killed", killed), ("sub", sub), ("alive", alive), ("foreign", foreign),
+                ("unnamed", unnamed), ("done", done),
+            ]
+        }  # fmt: skip
+    assert [(c.flow_run_id, c.pid, c.out, c.subflows) for c in sweep.closed] == [
+        (killed, dead, str(tmp_path / "never-again"), [sub])
+    ]
+    assert sorted(sweep.closed[0].mlflow_runs) == sorted(mlflow["killed"])
+    assert (sweep.alive, sweep.other_hosts, sweep.unnamed) == (1, 1, 1)
+    assert {n: s.type.value for n, s in states.items()} == {
+        "killed": "CRASHED", "sub": "CRASHED", "alive": "RUNNING", "foreign": "RUNNING",
+        "unnamed": "RUNNING", "done": "COMPLETED",
+    }  # fmt: skip
+    assert states["killed"].message == f"killed (pid {dead}); closed by the dead-run sweep"
+    statuses = {n: [tracking.get_run(r).info.status for r in ids] for n, ids in mlflow.items()}
+    assert statuses == {
+        "killed": ["FAILED", "FAILED"], "alive": ["RUNNING", "RUNNING"],
+        "foreign": ["RUNNING", "RUNNING"],
+    }  # fmt: skip
+    assert again.closed == [] and (again.alive, again.other_hosts) == (1, 1)  # closed once
+    lines = describe(sweep)
+    assert lines[0].startswith(f"closed flow run {killed} (") and f"pid {dead} gone" in lines[0]
+    assert "1 of other hosts (never touched from here)" in lines[-1]
