@@ -53,6 +53,7 @@ from autoseg.safety import (
 )
 from autoseg.settings import cache_dir
 from autoseg.storage.campaigns import local_campaign
+from autoseg.storage.lease import output_lease
 from autoseg.storage.outputs import local_output, publish_outputs
 from autoseg_flows.dead_runs import close_runs_killed_before_the_lock, record_process
 from autoseg_flows.landcover import FIRST_PASS, correct_landcover, corrected_terrain
@@ -188,51 +189,57 @@ def campaign_flow(
     logger = get_run_logger()
     # a store's OUT gets a local staging folder, published frame by frame and its manifest last;
     # a store's campaign is staged (small files; frames stay there): autoseg.storage
-    out_dir = local_output(out, cache_dir())  # resolved: the same OUT from any working folder
-    record_process(prefect_flow_run.id, logger, out_dir)  # a rerun closes it if killed now
-    campaign_dir = str(campaign_root(local_campaign(campaign, cache_dir())))
-    camp = runtime.campaign(campaign_dir, trajectories)
-    config = with_source_overrides(camp.config, sources)  # validated before any work
-    check_output_location(out_dir, input_paths(camp.root, config))  # never into an input
-    if deployment.id is not None:  # inbox / REST / UI runs: the campaign is untrusted
-        check_untrusted_campaign(camp.root, config, SourcePolicy.from_env())
-    with OutputLock(out_dir, purpose=f"label-campaign {campaign_dir}") as lock:  # one run per OUT
-        lock.annotate(prefect_flow_run_id=str(prefect_flow_run.id or ""))  # before any work
-        for stale in remove_stale_temporaries(out_dir):  # a killed run's; no writer is left
-            logger.info("removed stale temporary %s", stale)
-        _close_dead_run(lock.previous, logger)
-        close_runs_killed_before_the_lock(
-            out_dir, "label-campaign", str(prefect_flow_run.id or ""), logger
-        )
-        try:
-            result = _label_campaign(
-                lock=lock,
-                logger=logger,
-                campaign_dir=campaign_dir,
-                out_dir=out_dir,
-                camp=camp,
-                config=config,
-                refiner=refiner,
-                class_set=class_set,
-                batch_size=batch_size,
-                workers=workers,
-                experiment=experiment,
-                track=track,
-                refiner_options=refiner_options,
-                sources=sources,
-                dask_address=dask_address,
-                ignore_below=ignore_below,
-                allow_partial_coverage=allow_partial_coverage,
-                correct_map=correct_map or two_pass,
-                two_pass=two_pass,
-                calibrate=calibrate,
+    # a store prefix holds its own lock object (one writer across machines), taken before
+    # staging touches the prefix and removed at the end, also on failure: docs/operations.md
+    with output_lease(
+        out, purpose=f"label-campaign {campaign}", flow_run_id=str(prefect_flow_run.id or "")
+    ):
+        out_dir = local_output(out, cache_dir())  # resolved: the same OUT from any working folder
+        record_process(prefect_flow_run.id, logger, out_dir)  # a rerun closes it if killed now
+        campaign_dir = str(campaign_root(local_campaign(campaign, cache_dir())))
+        camp = runtime.campaign(campaign_dir, trajectories)
+        config = with_source_overrides(camp.config, sources)  # validated before any work
+        check_output_location(out_dir, input_paths(camp.root, config))  # never into an input
+        if deployment.id is not None:  # inbox / REST / UI runs: the campaign is untrusted
+            check_untrusted_campaign(camp.root, config, SourcePolicy.from_env())
+        # one run per OUT folder on this machine
+        with OutputLock(out_dir, purpose=f"label-campaign {campaign_dir}") as lock:
+            lock.annotate(prefect_flow_run_id=str(prefect_flow_run.id or ""))  # before any work
+            for stale in remove_stale_temporaries(out_dir):  # a killed run's; no writer is left
+                logger.info("removed stale temporary %s", stale)
+            _close_dead_run(lock.previous, logger)
+            close_runs_killed_before_the_lock(
+                out_dir, "label-campaign", str(prefect_flow_run.id or ""), logger
             )
-        except OSError as exc:  # full after the frames (plots, records, report): one error too
-            if not is_out_of_space(exc):
-                raise
-            raise _output_full(exc, camp, out_dir) from exc
-        publish_outputs(out_dir)  # no-op for a local OUT; the store's manifest goes last
-        return result
+            try:
+                result = _label_campaign(
+                    lock=lock,
+                    logger=logger,
+                    campaign_dir=campaign_dir,
+                    out_dir=out_dir,
+                    camp=camp,
+                    config=config,
+                    refiner=refiner,
+                    class_set=class_set,
+                    batch_size=batch_size,
+                    workers=workers,
+                    experiment=experiment,
+                    track=track,
+                    refiner_options=refiner_options,
+                    sources=sources,
+                    dask_address=dask_address,
+                    ignore_below=ignore_below,
+                    allow_partial_coverage=allow_partial_coverage,
+                    correct_map=correct_map or two_pass,
+                    two_pass=two_pass,
+                    calibrate=calibrate,
+                )
+            except OSError as exc:  # full after the frames (plots, records, report): one error too
+                if not is_out_of_space(exc):
+                    raise
+                raise _output_full(exc, camp, out_dir) from exc
+            publish_outputs(out_dir)  # no-op for a local OUT; the store's manifest goes last
+            return result
 
 
 def _close_dead_run(previous: dict[str, Any] | None, logger: Any) -> None:

@@ -117,7 +117,7 @@ class StoreLease:
             "host": socket.gethostname(),
             "pid": os.getpid(),
             "flow_run_id": flow_run_id,
-            "purpose": purpose,
+            "purpose": redact_text(purpose),
             "started": _now(),
         }
         self._etag: str | None = None

@@ -80,3 +80,35 @@ def test_dead_holder_on_this_host_is_stale(prefix):
 def test_local_output_takes_no_lease(tmp_path):
     with output_lease(str(tmp_path / "out")) as lease:
         assert lease is None
+
+
+def test_autoseg_run_refuses_a_held_prefix_then_runs_and_removes_the_lease(
+    az_env, tiny_campaign, tmp_path, monkeypatch, prefect_harness
+):
+    from typer.testing import CliRunner
+
+    from autoseg.storage.outputs import MANIFEST
+    from autoseg_app.cli import app
+    from tests.storage.test_campaign_store import ARGS, upload_folder
+
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    az_env.create_container("leased")
+    upload_folder(tiny_campaign, "az://leased/campaigns/tiny")
+    out = Store.at("az://leased/labels/tiny")
+    argv = ["run", "az://leased/campaigns/tiny", "--out", out.loc.url, *ARGS]
+    other = StoreLease(out, purpose="another machine's run", flow_run_id="fr-other", heartbeat_s=0)
+    with other:  # another machine is writing this prefix
+        res = CliRunner().invoke(app, argv)
+        assert res.exit_code == 2, res.output
+        errors = [
+            line.split("error: ", 1)[1] for line in res.output.splitlines() if "error: " in line
+        ]
+        assert len(errors) == 1 and errors[0].startswith("az://leased/labels/tiny is being written")
+        assert "fr-other" in errors[0] and "Traceback" not in res.output
+        assert set(out.list()) == {LEASE_NAME}  # nothing staged or written meanwhile
+    res = CliRunner().invoke(app, argv)
+    assert res.exit_code == 0, res.output
+    listed = set(out.list())
+    assert MANIFEST in listed and LEASE_NAME not in listed
+    names = {o["name"] for o in json.loads(out.read_bytes(MANIFEST))["objects"]}
+    assert LEASE_NAME not in names
