@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 
 import typer
 
@@ -31,5 +32,6 @@ def close_dead() -> None:
     logger = logging.getLogger("autoseg.dead_runs")
     logger.addHandler(logging.NullHandler())  # the lines below say what was closed
     logger.propagate = False
+    os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")  # ids printed below
     for line in describe(close_dead_runs(logger)):
         typer.echo(line)

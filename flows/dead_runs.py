@@ -329,6 +329,7 @@ def sweep_every(every_s: float) -> None:
 
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(message)s")
     logger = logging.getLogger("autoseg.dead_runs")
+    os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")  # describe() says
     while True:
         try:
             sweep = close_dead_runs(logger)
