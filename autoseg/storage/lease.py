@@ -247,11 +247,15 @@ class StoreLease:
 
     def heartbeat(self) -> bool:
         """Refresh the heartbeat (conditional on our last ETag); ``False``: the lease was lost."""
-        if self._etag is None or not self._replace(self._etag):
-            self.lost = True
-            log.error("%s: this run's lease was taken over by another run", self.url)
-            return False
-        return True
+        if self._etag is not None and self._replace(self._etag):
+            return True
+        found = self.holder()  # a put whose answer was lost still changed the ETag: ours?
+        if found is not None and found[0].get("token") == self.record["token"] and found[1]:
+            if self._replace(found[1]):
+                return True
+        self.lost = True
+        log.error("%s: this run's lease was taken over by another run", self.url)
+        return False
 
     def _beat(self) -> None:
         while not self._stop.wait(self.heartbeat_s):

@@ -112,3 +112,9 @@ def test_autoseg_run_refuses_a_held_prefix_then_runs_and_removes_the_lease(
     assert MANIFEST in listed and LEASE_NAME not in listed
     names = {o["name"] for o in json.loads(out.read_bytes(MANIFEST))["objects"]}
     assert LEASE_NAME not in names
+
+
+def test_heartbeat_survives_a_put_whose_answer_was_lost(prefix):
+    with StoreLease(Store.at(prefix), heartbeat_s=0) as lease:
+        lease._etag = '"0x0000stale"'  # as if our last put went through but its answer was lost
+        assert lease.heartbeat() and not lease.lost
