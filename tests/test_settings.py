@@ -49,3 +49,14 @@ def test_every_layer_reads_the_same_defaults(tmp_path, monkeypatch):
 def test_debug_flag():
     assert not settings.debug({}) and not settings.debug({"AUTOSEG_DEBUG": "0"})
     assert settings.debug({"AUTOSEG_DEBUG": "1"})
+
+
+def test_dead_run_sweep_interval():
+    import pytest
+
+    assert settings.dead_runs_every_s({}) == 60.0
+    assert settings.dead_runs_every_s({"AUTOSEG_DEAD_RUNS_EVERY_S": "5"}) == 5.0
+    assert settings.dead_runs_every_s({"AUTOSEG_DEAD_RUNS_EVERY_S": "0"}) == 0.0  # off
+    for bad in ("soon", "-1", "nan"):
+        with pytest.raises(ValueError, match="AUTOSEG_DEAD_RUNS_EVERY_S"):
+            settings.dead_runs_every_s({"AUTOSEG_DEAD_RUNS_EVERY_S": bad})
