@@ -167,6 +167,25 @@ def test_settings_fingerprint_changes_with_settings():
     assert a != LabelSettings("slic", "cm6", {"n_segments": 200}).fingerprint()
 
 
+def test_settings_fingerprint_follows_shipped_models_and_option_files(tmp_path, monkeypatch):
+    import autoseg.pipeline.settings as settings_module
+
+    preset = tmp_path / "mine.yaml"
+    preset.write_text("iterations: 5\n")
+    mine = LabelSettings("crf", "cm6", {"preset": str(preset)})
+    before = mine.fingerprint()
+    assert mine.fingerprint() == before
+    # the same path with other contents is another setting (an edited preset relabels)
+    preset.write_text("iterations: 8\n")
+    assert mine.fingerprint() != before
+    # a package upgrade that changes a shipped preset or the confidence model does too
+    plain = LabelSettings("crf", "cm6").fingerprint()
+    digest = settings_module.shipped_models_digest()
+    assert len(digest) == 64
+    monkeypatch.setattr(settings_module, "shipped_models_digest", lambda: "0" * 64)
+    assert LabelSettings("crf", "cm6").fingerprint() != plain
+
+
 def test_labeler_keeps_the_sky_and_terrain_apart_and_says_which_refiner(setup):
     camp, traj, poses, make = setup
     from autoseg import thermal

@@ -5,6 +5,9 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
+from functools import cache
+from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,9 +46,53 @@ class LabelSettings:
             )
 
     def fingerprint(self, extra: str = "") -> str:
-        """A short hash naming these settings (stored with every finished frame)."""
-        text = json.dumps(asdict(self), sort_keys=True, default=str) + extra
+        """A short hash naming these settings (stored with every finished frame).
+
+        It covers the settings, :func:`shipped_models_digest` (the CRF presets, the confidence
+        model and the class schemes the package ships: an upgrade that changes one of them
+        relabels the frames a rerun would otherwise reuse) and the contents of every file a
+        refiner option names (``--option preset=my-preset.yaml``), so an edited file is a new
+        setting too.
+        """
+        named = {k: _file_digest(v) for k, v in sorted(self.refiner_options.items()) if _is_file(v)}
+        text = (
+            json.dumps(asdict(self), sort_keys=True, default=str)
+            + shipped_models_digest()
+            + json.dumps(named, sort_keys=True)
+            + extra
+        )
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+_SHIPPED_MODELS = (
+    ("autoseg.crf", "presets"),
+    ("autoseg.data", "confidence.json"),
+    ("autoseg.data", "classes.yaml"),
+)
+
+
+@cache
+def shipped_models_digest() -> str:
+    """SHA-256 over the package's files that decide a frame's outputs.
+
+    Every CRF preset (``autoseg/crf/presets/*.yaml``), the confidence model and the class schemes.
+    """
+    digest = hashlib.sha256()
+    for package, name in _SHIPPED_MODELS:
+        node = resources.files(package).joinpath(name)
+        files = sorted(node.iterdir(), key=lambda f: f.name) if node.is_dir() else [node]
+        for f in files:
+            digest.update(f"{package}/{name}/{f.name}\n".encode())
+            digest.update(f.read_bytes())
+    return digest.hexdigest()
+
+
+def _is_file(value: object) -> bool:
+    return isinstance(value, str | Path) and str(value) != "" and Path(value).is_file()
+
+
+def _file_digest(value: str | Path) -> str:
+    return hashlib.sha256(Path(value).read_bytes()).hexdigest()
 
 
 def camera_from_config(config: CampaignConfig) -> tuple[CameraModel, CameraMount]:
