@@ -8,6 +8,8 @@
 - :mod:`~autoseg.storage.campaigns`: a campaign in a store, staged (small files) and streamed
   (frames);
 - :mod:`~autoseg.storage.outputs`: outputs published per frame, a manifest written last.
+- :mod:`~autoseg.storage.lease`: one writer per output prefix across machines (a lock object
+  created with a create-only conditional put, heartbeat, stale takeover).
 
 See docs/operations.md (Object storage) for the URL forms and the variables of each store.
 """

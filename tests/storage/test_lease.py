@@ -118,3 +118,28 @@ def test_heartbeat_survives_a_put_whose_answer_was_lost(prefix):
     with StoreLease(Store.at(prefix), heartbeat_s=0) as lease:
         lease._etag = '"0x0000stale"'  # as if our last put went through but its answer was lost
         assert lease.heartbeat() and not lease.lost
+
+
+def test_of_eight_racing_runs_exactly_one_gets_the_lease(prefix):
+    import threading
+
+    leases = [StoreLease(Store.at(prefix), flow_run_id=f"fr-{i}", heartbeat_s=0) for i in range(8)]
+    won, refused = [], []
+    start = threading.Barrier(len(leases))
+
+    def race(lease: StoreLease) -> None:
+        start.wait()
+        try:
+            won.append(lease.acquire())
+        except OutputLeasedError as exc:
+            refused.append(str(exc))
+
+    threads = [threading.Thread(target=race, args=(lease,)) for lease in leases]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(won) == 1 and len(refused) == 7
+    assert all(won[0].record["flow_run_id"] in why for why in refused)
+    won[0].release()
+    assert not Store.at(prefix).exists(LEASE_NAME)
