@@ -75,6 +75,12 @@ def test_dead_holder_on_this_host_is_stale(prefix):
     lease = StoreLease(Store.at(prefix), heartbeat_s=0)
     assert lease.stale({"heartbeat": time.time(), "host": lease.record["host"], "pid": 2**22 + 7})
     assert lease.stale({"heartbeat": time.time(), "host": "elsewhere", "pid": 2**22 + 7}) is None
+    # a run killed (kill -9) on this host a moment ago: its fresh heartbeat does not save it
+    gone = {**lease.record, "token": "dead", "pid": 2**22 + 7, "heartbeat": time.time()}
+    Store.at(prefix).write_bytes(LEASE_NAME, json.dumps(gone).encode())
+    with lease:
+        assert lease.took_over is not None and lease.took_over["token"] == "dead"
+    assert not Store.at(prefix).exists(LEASE_NAME)
 
 
 def test_local_output_takes_no_lease(tmp_path):
