@@ -5,9 +5,19 @@ Every test module that uses them is marked ``services`` (``pytestmark``).
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from tests.storage.servers import Azurite, MotoS3
+
+
+def _unavailable(why: str) -> None:
+    """Skip, saying why; in CI (``AUTOSEG_REQUIRE_STORES=1``, set by .ci/run) fail instead, so a
+    server that did not install never passes as skipped tests."""
+    if os.environ.get("AUTOSEG_REQUIRE_STORES") == "1":
+        pytest.fail(f"{why} (AUTOSEG_REQUIRE_STORES=1: the storage servers must run here)")
+    pytest.skip(why)
 
 
 @pytest.fixture(scope="session")
@@ -15,7 +25,7 @@ def azurite(tmp_path_factory):
     """A running Azurite blob service (skips, saying why, when Azurite is not installed)."""
     why = Azurite.available()
     if why:
-        pytest.skip(why)
+        _unavailable(why)
     server = Azurite(tmp_path_factory.mktemp("azurite"))
     server.start()
     yield server
@@ -27,7 +37,7 @@ def moto_s3(tmp_path_factory):
     """A running moto S3 server."""
     why = MotoS3.available()
     if why:
-        pytest.skip(why)
+        _unavailable(why)
     server = MotoS3(tmp_path_factory.mktemp("moto"))
     server.start()
     yield server
@@ -48,12 +58,3 @@ def s3_env(moto_s3, monkeypatch):
     for k, v in moto_s3.env.items():
         monkeypatch.setenv(k, v)
     return moto_s3
-
-
-@pytest.fixture(scope="session")
-def prefect_harness():
-    """A temporary Prefect API for the flows of this session (about 10 s to start)."""
-    from prefect.testing.utilities import prefect_test_harness
-
-    with prefect_test_harness(server_startup_timeout=60):
-        yield
