@@ -169,6 +169,7 @@ def test_the_sweep_closes_dead_runs_whatever_their_out_and_only_those(harness, t
         pass
 
     host, dead = socket.gethostname(), _dead_pid()
+    before = close_dead_runs(logging.getLogger("test"))  # what other tests of the module left
     tracking = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     exp = tracking.create_experiment("sweep", artifact_location=str(tmp_path / "art"))
     with get_client(sync_client=True) as client:
@@ -199,7 +200,8 @@ def test_the_sweep_closes_dead_runs_whatever_their_out_and_only_those(harness, t
         (killed, dead, str(tmp_path / "never-again"), [sub])
     ]
     assert sorted(sweep.closed[0].mlflow_runs) == sorted(mlflow["killed"])
-    assert (sweep.alive, sweep.other_hosts, sweep.unnamed) == (1, 1, 1)
+    counts = (sweep.alive, sweep.other_hosts, sweep.unnamed)
+    assert counts == (before.alive + 1, before.other_hosts + 1, before.unnamed + 1)
     assert {n: s.type.value for n, s in states.items()} == {
         "killed": "CRASHED", "sub": "CRASHED", "alive": "RUNNING", "foreign": "RUNNING",
         "unnamed": "RUNNING", "done": "COMPLETED",
@@ -210,7 +212,10 @@ def test_the_sweep_closes_dead_runs_whatever_their_out_and_only_those(harness, t
         "killed": ["FAILED", "FAILED"], "alive": ["RUNNING", "RUNNING"],
         "foreign": ["RUNNING", "RUNNING"],
     }  # fmt: skip
-    assert again.closed == [] and (again.alive, again.other_hosts) == (1, 1)  # closed once
+    assert again.closed == [] and (again.alive, again.other_hosts, again.unnamed) == counts
     lines = describe(sweep)
     assert lines[0].startswith(f"closed flow run {killed} (") and f"pid {dead} gone" in lines[0]
-    assert "1 of other hosts (never touched from here)" in lines[-1]
+    assert lines[-1] == (
+        f"1 dead run(s) of {host} closed; left alone: {counts[0]} alive, {counts[2]} naming no "
+        f"process, {counts[1]} of other hosts (never touched from here)"
+    )
