@@ -11,6 +11,8 @@ This package does the same on any campaign run:
   checkpoints (safetensors, with the class set and input settings as metadata);
 * :mod:`autoseg.train.loop`: AdamW with a poly or cosine schedule, cross entropy ignoring 255,
   validation mIoU each epoch, the best checkpoint, test metrics per class set;
+* :mod:`autoseg.train.scoring`: whole-frame predictions, confusion matrices per class set, the
+  majority-class baseline;
 * :mod:`autoseg.train.predict`: label new frames with a trained model (palette PNGs as the
   pipeline writes them).
 
