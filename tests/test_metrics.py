@@ -1,4 +1,4 @@
-"""Confusion matrices, IoU and the mIoUs on hand-computed cases (autoseg/metrics.py)."""
+"""Confusion matrices, IoU and the mIoUs on hand-computed cases (autoseg/metrics/)."""
 
 import json
 import math
