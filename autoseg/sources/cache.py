@@ -22,6 +22,9 @@ when the writer dies, kill -9 included). The temporaries of a killed writer
 (``.<digest>.tif.<random>.tmp`` and the like) are removed at the next :meth:`RasterCache.get`
 in that folder, entry by entry, once that entry's lock can be taken: a writer still at work
 holds it, so its temporaries are never touched, whichever process or thread it is.
+
+The entry's COG files are written and read by :mod:`autoseg.sources.cog` (its names are
+re-exported here).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import hashlib
 import json
 import logging
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from datetime import date
 from pathlib import Path
@@ -41,7 +44,6 @@ import numpy as np
 import numpy.typing as npt
 import rasterio
 import rasterio.shutil
-from affine import Affine
 from filelock import FileLock, Timeout
 from rasterio.windows import Window
 
@@ -49,8 +51,8 @@ from autoseg import settings
 from autoseg.outputs.atomic import atomic_write, is_temporary
 from autoseg.outputs.checksum import digest_damage
 from autoseg.outputs.checksum import file_digest as file_digest  # re-exported (older imports)
-from autoseg.outputs.geotiff import geotiff_writer
 from autoseg.sources.base import GeoRaster, GridSpec, LayerRequest
+from autoseg.sources.cog import _tags, _tiled_writer, probs_path, read_cog, write_cog
 
 CACHE_ENV = settings.CACHE_ENV
 
@@ -121,105 +123,6 @@ class CacheKey:
 
     def __str__(self) -> str:
         return f"{self.provider}/{self.collection}/{self.asset}/{self.digest}"
-
-
-def probs_path(path: Path | str) -> Path:
-    """Where the probabilities of the layer at ``path`` live."""
-    p = Path(path)
-    return p.with_name(p.stem + ".probs.tif")
-
-
-def write_cog(path: Path, raster: GeoRaster, tags: dict[str, Any] | None = None) -> None:
-    """Write ``raster`` as a COG at ``path`` (atomic: temporary file, then rename).
-
-    Probabilities, if any, go to :func:`probs_path` (band descriptions = ``band_names``), written
-    first so that the main file's presence means the entry is whole.
-    """
-    if raster.probabilities is not None:
-        probs = np.asarray(raster.probabilities, dtype=np.float32)
-        with _tiled_writer(
-            probs_path(path),
-            probs.shape[0],
-            np.float32,
-            float("nan"),
-            raster.crs,
-            raster.transform,
-            raster.shape,
-            raster.band_names,
-            None,
-        ) as ds:
-            ds.write(probs)
-    names = () if raster.probabilities is not None else raster.band_names
-    with _tiled_writer(
-        path,
-        raster.data.shape[0],
-        raster.data.dtype,
-        raster.nodata,
-        raster.crs,
-        raster.transform,
-        raster.shape,
-        names,
-        tags,
-    ) as ds:
-        ds.write(raster.data)
-
-
-@contextlib.contextmanager
-def _tiled_writer(
-    path: Path,
-    count: int,
-    dtype: npt.DTypeLike,
-    nodata: float | int | None,
-    crs: str,
-    transform: Affine,
-    shape: tuple[int, int],
-    band_names: Sequence[str] = (),
-    tags: dict[str, Any] | None = None,
-) -> Iterator[rasterio.io.DatasetWriter]:
-    """The cache's COG, atomic: :func:`autoseg.outputs.geotiff.geotiff_writer`, 512 px blocks.
-
-    No overviews; float bands get NaN nodata.
-    """
-    nd = None if nodata is None or (isinstance(nodata, float) and np.isnan(nodata)) else nodata
-    if np.dtype(dtype).kind == "f":
-        nd = float("nan")
-    with geotiff_writer(
-        path, count=count, dtype=dtype, shape=shape, crs=crs, transform=transform, nodata=nd,
-        block=512, band_names=band_names, tags=tags, cog=True,
-    ) as ds:  # fmt: skip
-        yield ds
-
-
-def read_cog(path: Path | str) -> GeoRaster:
-    """Read a layer written by this module back into a :class:`GeoRaster`."""
-    with rasterio.open(path) as ds:
-        data = ds.read()
-        tags = {k: json.loads(v) for k, v in ds.tags().items() if k.startswith("autoseg_")}
-        names = tuple(d or f"band{i + 1}" for i, d in enumerate(ds.descriptions))
-        names = names if any(ds.descriptions) else ()
-        nodata = ds.nodata
-        if data.dtype.kind == "f":
-            nodata = float("nan")
-        elif nodata is not None:
-            nodata = int(nodata)
-        transform, crs = ds.transform, ds.crs.to_string()
-    probabilities = None
-    pp = probs_path(path)
-    if pp.exists():
-        with rasterio.open(pp) as ps:
-            probabilities = ps.read()
-            names = tuple(d or f"p{i}" for i, d in enumerate(ps.descriptions))
-    return GeoRaster(
-        data=data,
-        transform=transform,
-        crs=crs,
-        nodata=nodata,
-        scheme=tags.get("autoseg_scheme"),
-        band_names=names,
-        probabilities=probabilities,
-        coverage=tags.get("autoseg_coverage"),
-        provenance=tags.get("autoseg_provenance") or {},
-    )
 
 
 class RasterCache:
@@ -404,9 +307,14 @@ class WindowWriter:
         self._ds.write(data, window=Window(col_off, row_off, data.shape[-1], data.shape[-2]))
 
 
-def _tags(scheme: str | None, coverage: float | None, provenance: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "autoseg_scheme": scheme,
-        "autoseg_coverage": coverage,
-        "autoseg_provenance": provenance,
-    }
+__all__ = [
+    "CACHE_ENV",
+    "CacheKey",
+    "RasterCache",
+    "WindowWriter",
+    "default_cache_dir",
+    "file_digest",
+    "probs_path",
+    "read_cog",
+    "write_cog",
+]
