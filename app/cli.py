@@ -622,8 +622,8 @@ def demo(
         typer.echo(f"generating the demo campaign in {campaign} ...")
         generate_campaign(campaign, seed=0, preset="demo")
     run(
-        campaign,
-        workdir / "out",
+        str(campaign),
+        str(workdir / "out"),
         refiner=refiner,
         class_set=DEFAULT_CLASS_SET,
         trajectory=None,

@@ -334,3 +334,22 @@ def test_cli_rejects_an_invalid_campaign(tiny_campaign, tmp_path):
     res = CliRunner().invoke(app, ["run", str(campaign), "--out", str(tmp_path / "o")])
     assert res.exit_code == 2
     assert "camera.fx: required key `fx` is missing" in res.output
+
+
+def test_demo_labels_the_campaign_in_its_workdir_and_reports_both_mious(
+    prefect_harness, tiny_campaign, tmp_path, monkeypatch
+):
+    """`autoseg demo` (the README's first command) end to end, on a campaign already in its
+    workdir (the demo generates the full demo campaign only when none is there)."""
+    from autoseg_app.cli import app
+
+    monkeypatch.setenv("AUTOSEG_HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    workdir = tmp_path / "demo"
+    shutil.copytree(tiny_campaign, workdir / "campaign")
+    res = CliRunner().invoke(app, ["demo", "--workdir", str(workdir), "--refiner", "none"])
+    assert res.exit_code == 0, res.output
+    assert "4 frames: 4 labelled, 0 reused, 0 failed, 0 skipped" in res.output
+    metrics = json.loads((workdir / "out" / "metrics.json").read_text())
+    assert metrics["frames"]["done"] == 4 and metrics["frames"]["reused"] == 0
+    assert len(list((workdir / "out").glob("*/labels/*.png"))) == 4
