@@ -19,7 +19,7 @@ from fit_confidence import fit_logistic
 
 from autoseg import thermal
 from autoseg.campaign import load_campaign
-from autoseg.confidence import FEATURES, features, pose_sigmas
+from autoseg.confidence import FEATURES, base_features, pose_sigmas, stack_features
 from autoseg.metrics import accuracy_at_coverage, confidence_histogram, reliability
 from autoseg.outputs import read_label_png
 from autoseg.pipeline import LabelSettings, campaign_labeler, frame_poses, refine_with_safeguards
@@ -53,16 +53,18 @@ with campaign_labeler(
             img = thermal.preprocess(raw)
             p = lab.render(pose)
             r, pur, _, _ = refine_with_safeguards(ref, img, p.projected, p.regions)
-            phi = features(
-                p.projected,
-                r,
-                regions=p.regions,
-                depth=p.depth,
-                purity=pur,
-                focal_px=lab.camera.fx,
-                sigmas=pose_sigmas(camp.config),
-                thermal=raw,
-                landcover_m=10.0,
+            phi = stack_features(
+                base_features(
+                    p.projected,
+                    r,
+                    regions=p.regions,
+                    depth=p.depth,
+                    purity=pur,
+                    focal_px=lab.camera.fx,
+                    sigmas=pose_sigmas(camp.config),
+                    thermal=raw,
+                    landcover_m=10.0,
+                )
             )
             extra = [
                 np.log(local_share(p.projected, 15) + 0.05),

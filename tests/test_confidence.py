@@ -19,12 +19,12 @@ from autoseg.confidence import (
     boundary_distance,
     confidence_map,
     expected_pixel_error,
-    features,
     ignore_below,
     model_for,
     model_from_entry,
     pose_sigmas,
     probability,
+    stack_features,
     thermal_agreement,
 )
 
@@ -115,15 +115,17 @@ def test_features_are_finite_and_purity_enters():
     projected, depth, regions = _frame()
     purity = np.full(projected.shape, np.nan, dtype=np.float32)
     purity[20:] = 0.6
-    phi = features(
-        projected,
-        projected,
-        regions=regions,
-        depth=depth,
-        purity=purity,
-        focal_px=400.0,
-        sigmas=PoseSigmas(),
-        thermal=_thermal(),
+    phi = stack_features(
+        base_features(
+            projected,
+            projected,
+            regions=regions,
+            depth=depth,
+            purity=purity,
+            focal_px=400.0,
+            sigmas=PoseSigmas(),
+            thermal=_thermal(),
+        )
     )
     assert phi.shape == (len(FEATURES), 40, 60) and np.isfinite(phi).all()
     i = FEATURES.index("purity")
@@ -239,7 +241,7 @@ def test_both_models_take_the_same_base_features():
     )
     base = base_features(projected, projected, **kw)
     assert tuple(base) == BASE_FEATURES
-    stacked = features(projected, projected, **kw)
+    stacked = stack_features(base)
     # the logistic model stacks the inputs it was fitted on, in its order, after the bias
     assert FEATURES[1 : 1 + len(LOGISTIC_INPUTS)] == LOGISTIC_INPUTS
     assert set(LOGISTIC_INPUTS) < set(BASE_FEATURES)

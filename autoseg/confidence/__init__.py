@@ -61,7 +61,6 @@ from autoseg.confidence.features import (
     FEATURES,
     LOGISTIC_INPUTS,
     base_features,
-    features,
     stack_features,
 )
 from autoseg.confidence.geometry import (
@@ -106,7 +105,6 @@ __all__ = [
     "class_boundaries",
     "confidence_map",
     "expected_pixel_error",
-    "features",
     "ignore_below",
     "local_thermal_contrast",
     "model_for",
@@ -135,7 +133,7 @@ def confidence_map(
     """uint8 ``(H, W)`` confidence (probability x 255, rounded) of the refined labels.
 
     ``thermal`` is the raw frame (:func:`thermal_agreement`); the other arguments as
-    :func:`features`.
+    :func:`base_features`.
     """
     phi = base_features(
         projected,

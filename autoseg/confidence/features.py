@@ -96,34 +96,3 @@ def stack_features(base: dict[str, np.ndarray]) -> np.ndarray:
             *(np.maximum(t_margin - k, 0.0) for k in _HINGES[1][1]),
         ]
     ).astype(np.float32)
-
-
-def features(
-    projected: np.ndarray,
-    refined: np.ndarray,
-    *,
-    regions: np.ndarray,
-    depth: np.ndarray,
-    purity: np.ndarray | None,
-    focal_px: float,
-    sigmas: PoseSigmas,
-    thermal: np.ndarray,
-    landcover_m: float = 0.0,
-) -> np.ndarray:
-    """The logistic model's features of every pixel, float32 ``(len(FEATURES), H, W)``.
-
-    ``thermal`` is the raw frame the labels belong to (:func:`thermal_agreement`).
-    """
-    return stack_features(
-        base_features(
-            projected,
-            refined,
-            regions=regions,
-            depth=depth,
-            purity=purity,
-            focal_px=focal_px,
-            sigmas=sigmas,
-            thermal=thermal,
-            landcover_m=landcover_m,
-        )
-    )

@@ -233,7 +233,7 @@ def probability(
 ) -> np.ndarray:
     """The model's probability (float32 ``(H, W)``); 0 where unknown.
 
-    ``phi``: :func:`base_features` (either model) or :func:`features` (the logistic model only).
+    ``phi``: :func:`base_features` (either model) or its :func:`stack_features` (the logistic model only).
     """
     if isinstance(model, TableModel):
         if not isinstance(phi, dict):
