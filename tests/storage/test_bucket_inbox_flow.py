@@ -58,7 +58,12 @@ def test_inbox_flow_on_a_bucket_submits_a_finished_upload_once(
     third = scan()
     assert list(third["submitted"]) == ["site-a"]
     assert scan()["known"] == ["site-a"] and scan()["submitted"] == {}
-    [run] = _runs(campaign_deployment)
+    # this bucket's runs (the session's Prefect API also holds other tests' runs of the deployment)
+    [run] = [
+        r
+        for r in _runs(campaign_deployment)
+        if str(r.parameters.get("campaign", "")).startswith("az://binbox/")
+    ]
     assert run.parameters["campaign"] == "az://binbox/in/site-a"
     assert run.parameters["out"].startswith("az://binbox/labels/site-a/")
     [ledger] = Path(tmp_path / "home").rglob("ledger.json")  # kept locally, under the cache
