@@ -21,6 +21,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -48,14 +49,18 @@ def records(out: Path) -> list[Path]:
 def run(cmd: list[str], out: Path, every: float) -> tuple[float, list[tuple[float, int, float]]]:
     """Run ``cmd``; ``(wall seconds, [(t, frames finished, tree RSS MB), ...])``."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    ps = psutil.Process(proc.pid)
-    samples = []
-    while proc.poll() is None:
-        samples.append((time.perf_counter() - t0, len(records(out)), tree_rss_mb(ps)))
-        time.sleep(every)
-    wall = time.perf_counter() - t0
-    output = proc.stdout.read() if proc.stdout else ""
+    # the command's output goes to a file: a pipe read only at the end fills up with the progress
+    # bar's lines and blocks the run (every thread waits on tqdm's write lock)
+    with tempfile.TemporaryFile("w+") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, text=True)
+        ps = psutil.Process(proc.pid)
+        samples = []
+        while proc.poll() is None:
+            samples.append((time.perf_counter() - t0, len(records(out)), tree_rss_mb(ps)))
+            time.sleep(every)
+        wall = time.perf_counter() - t0
+        log.seek(0)
+        output = log.read()
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{output[-3000:]}")
     print("\n".join(line for line in output.splitlines() if "frames:" in line or "mIoU" in line))
