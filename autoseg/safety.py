@@ -112,7 +112,8 @@ class OutputLockedError(CampaignError):
     """Another run holds the output folder."""
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists on this host (another user's counts as alive)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -199,7 +200,7 @@ class OutputLock:
             if (
                 holder.get("host") == socket.gethostname()
                 and isinstance(pid, int)
-                and not _pid_alive(pid)
+                and not pid_alive(pid)
             ):
                 who += "; that process is gone but a child it started still holds the lock"
         return (

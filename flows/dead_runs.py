@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from autoseg.safety import pid_alive
+
 #: the tag naming the process of a flow run :func:`run_in_this_process` created
 PROCESS_TAG = "autoseg.process:"
 #: the campaign flow's name (:func:`autoseg_flows.campaign.campaign_flow`)
@@ -107,13 +109,7 @@ def _gone(infrastructure_pid: str | None) -> int | None:
     host, _, pid = (infrastructure_pid or "").rpartition(":")
     if host != socket.gethostname() or not pid.isdigit():
         return None
-    try:
-        os.kill(int(pid), 0)
-    except ProcessLookupError:
-        return int(pid)
-    except PermissionError:  # alive, another user's
-        return None
-    return None
+    return None if pid_alive(int(pid)) else int(pid)
 
 
 def close_runs_killed_before_the_lock(

@@ -32,7 +32,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from autoseg.safety import redact_text
+from autoseg.safety import pid_alive, redact_text
 from autoseg.storage.errors import StorageError
 from autoseg.storage.location import Location, is_remote, parse_location
 from autoseg.storage.store import Store
@@ -62,16 +62,6 @@ def _precondition_failed(exc: BaseException) -> bool:
     text = str(exc)
     markers = ("PreconditionFailed", "ConditionNotMet", "pre-conditions you specified")
     return status in (409, 412) or any(m in text for m in markers)
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _now() -> str:
@@ -195,7 +185,7 @@ class StoreLease:
             return "the lease object has no heartbeat"
         pid = record.get("pid")
         if record.get("host") == socket.gethostname() and isinstance(pid, int):
-            if pid != os.getpid() and not _pid_alive(pid):
+            if pid != os.getpid() and not pid_alive(pid):
                 return f"pid {pid} on this host is gone"
         return None
 
